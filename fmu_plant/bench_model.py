@@ -1,0 +1,153 @@
+"""The electropneumatic bench as a CasADi model (SPEC section 2): ``ElectropneumaticBench.fmu``.
+
+Main actuator (paper eq. 1 with ``V_N`` in the second line)::
+
+    dp_P/dt = k*r*T/V_P * ( q(u_eff, p_P)  - S/(r*T) * p_P * v )
+    dp_N/dt = k*r*T/V_N * ( q(-u_eff, p_N) + S/(r*T) * p_N * v )
+
+Load actuator, mounted opposite (its P chamber shrinks when ``y`` grows)::
+
+    dp_P_load/dt = k*r*T/V_P_load * ( q(u_load_eff, p_P_load)  + S/(r*T) * p_P_load * v )
+    dp_N_load/dt = k*r*T/V_N_load * ( q(-u_load_eff, p_N_load) - S/(r*T) * p_N_load * v )
+    F_ext = S * (p_P_load - p_N_load)
+
+Carriage::
+
+    M * dv/dt = S*(p_P - p_N) - b_v*v - F_ext - F_c*tanh(v/v_s) + F_stop(y, v)
+    dy/dt = v
+
+Servodistributors: clip to ``u_max``, dead band ``u_db``, first-order lag ``tau_valve``
+(absent when ``tau_valve = 0``). The flows ``q`` are :func:`fmu_plant.physics.edge_flow`.
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+
+import casadi as ca
+
+from . import physics as ph
+from .model import ModelDefinition, Variable, symbols
+
+STATES = ("p_P", "p_N", "p_P_load", "p_N_load", "v", "y", "u_eff", "u_load_eff")
+INPUTS = ("u", "u_load")
+OUTPUTS = ("y", "v", "a", "p_P", "p_N", "p_P_load", "p_N_load", "F_ext")
+
+_OUTPUT_DOCS = {
+    "y": ("m", "piston (carriage) position"),
+    "v": ("m/s", "piston velocity"),
+    "a": ("m/s2", "piston acceleration dv/dt"),
+    "p_P": ("Pa", "pressure in chamber P of the main actuator"),
+    "p_N": ("Pa", "pressure in chamber N of the main actuator"),
+    "p_P_load": ("Pa", "pressure in chamber P of the load actuator"),
+    "p_N_load": ("Pa", "pressure in chamber N of the load actuator"),
+    "F_ext": ("N", "load force on the carriage, positive towards -y"),
+}
+_LOCAL_DOCS = {
+    "u_eff": ("V", "effective opening of the main servodistributors (after dead band and lag)"),
+    "u_load_eff": ("V", "effective opening of the load servodistributor (after dead band and lag)"),
+}
+#: Start pressure of every chamber: the ISO model's balance pressure, 5.3005e5 Pa (SPEC 2.2).
+P_START = round(ph.balance_pressure(), -1)
+_START_PARAMETERS = (
+    ph.Parameter("p_P_start", P_START, "Pa", "start pressure of chamber P"),
+    ph.Parameter("p_N_start", P_START, "Pa", "start pressure of chamber N"),
+    ph.Parameter("p_P_load_start", P_START, "Pa", "start pressure of load chamber P"),
+    ph.Parameter("p_N_load_start", P_START, "Pa", "start pressure of load chamber N"),
+    ph.Parameter("y_start", 0.0, "m", "start position"),
+    ph.Parameter("v_start", 0.0, "m/s", "start velocity"),
+    ph.Parameter("h_max", 5e-5, "s", "largest internal RK4 step"),
+)
+
+
+def variables() -> tuple[Variable, ...]:
+    """The bench FMU's variable table, in value-reference order (SPEC 3)."""
+    table: list[Variable] = [
+        Variable("u", "input", "continuous", 0.0, "V", "main servodistributor command"),
+        Variable("u_load", "input", "continuous", 0.0, "V", "load servodistributor command"),
+    ]
+    table += [Variable(n, "output", "continuous", None, *_OUTPUT_DOCS[n]) for n in OUTPUTS]
+    table += [Variable(n, "local", "continuous", None, *_LOCAL_DOCS[n]) for n in _LOCAL_DOCS]
+    table += [
+        Variable(p.name, "parameter", "fixed", p.value, p.unit, p.description)
+        for p in ph.BENCH_PARAMETERS + _START_PARAMETERS
+    ]
+    table.append(
+        Variable(
+            "flow_model", "parameter", "fixed", ph.FLOW_MODELS["iso6358"], "",
+            "mass flow model: 0 = polynomial (paper model 1), 1 = iso6358 (the bench's truth)",
+            type="Integer", enum={v: k for k, v in ph.FLOW_MODELS.items()},
+        )
+    )
+    table += [Variable(c.name, "local", "constant", c.value, c.unit, c.description) for c in ph.BUILD_CONSTANTS]
+    return tuple(table)
+
+
+def accelerations(P: dict[str, ca.SX], X: dict[str, ca.SX], u_eff: ca.SX, u_load_eff: ca.SX) -> dict[str, ca.SX]:
+    """Right-hand side of SPEC 2 as a dict of derivatives, given the effective valve openings."""
+    flow = dict(
+        flow_model=P["flow_model"], T=P["T"], C_max=P["C_max"], C_leak=P["C_leak"], u_max=P["u_max"],
+        phi_scale=P["phi_scale"], psi_scale=P["psi_scale"],
+    )
+    S, V0, k, r, T, y, v = P["S"], P["V0"], P["k"], P["r"], P["T"], X["y"], X["v"]
+    V_P, V_N = ph.chamber_volumes(y, V0, S)
+    V_P_load, V_N_load = V_N, V_P  # the load cylinder is mounted opposite
+    gain = k * r * T
+    dp_P = gain / V_P * (ph.edge_flow(u_eff, X["p_P"], **flow) - S / (r * T) * X["p_P"] * v)
+    dp_N = gain / V_N * (ph.edge_flow(-u_eff, X["p_N"], **flow) + S / (r * T) * X["p_N"] * v)
+    dp_P_load = gain / V_P_load * (ph.edge_flow(u_load_eff, X["p_P_load"], **flow) + S / (r * T) * X["p_P_load"] * v)
+    dp_N_load = gain / V_N_load * (ph.edge_flow(-u_load_eff, X["p_N_load"], **flow) - S / (r * T) * X["p_N_load"] * v)
+    F_ext = S * (X["p_P_load"] - X["p_N_load"])
+    force = (
+        S * (X["p_P"] - X["p_N"]) - P["b_v"] * v - F_ext
+        - ph.coulomb_friction(v, P["F_c"], P["v_s"])
+        + ph.end_stop_force(y, v, P["y_stop"], P["k_stop"], P["c_stop"])
+    )
+    return {
+        "p_P": dp_P, "p_N": dp_N, "p_P_load": dp_P_load, "p_N_load": dp_N_load,
+        "v": force / P["M"], "y": v, "F_ext": F_ext,
+    }
+
+
+@lru_cache(maxsize=1)
+def bench() -> ModelDefinition:
+    """Build the bench's :class:`ModelDefinition` (cached: the CasADi graph is built once)."""
+    table = variables()
+    param_names = tuple(v.name for v in table if v.causality == "parameter")
+    x, X = symbols(STATES)
+    u, U = symbols(INPUTS)
+    p, P = symbols(param_names)
+
+    lagged = P["tau_valve"] > 0
+    tau_safe = ca.fmax(P["tau_valve"], 1e-300)
+    w = ph.dead_band(U["u"], P["u_max"], P["u_db"])
+    w_load = ph.dead_band(U["u_load"], P["u_max"], P["u_db"])
+    u_eff = ca.if_else(lagged, X["u_eff"], w)
+    u_load_eff = ca.if_else(lagged, X["u_load_eff"], w_load)
+    der = accelerations(P, X, u_eff, u_load_eff)
+    der["u_eff"] = ca.if_else(lagged, (w - X["u_eff"]) / tau_safe, 0.0)
+    der["u_load_eff"] = ca.if_else(lagged, (w_load - X["u_load_eff"]) / tau_safe, 0.0)
+    rhs = ca.vertcat(*[der[s] for s in STATES])
+
+    calc = {n: X[n] for n in ("y", "v", "p_P", "p_N", "p_P_load", "p_N_load")}
+    calc.update(a=der["v"], F_ext=der["F_ext"], u_eff=u_eff, u_load_eff=u_load_eff)
+    calc_names = OUTPUTS + tuple(_LOCAL_DOCS)
+    outputs = ca.vertcat(*[calc[n] for n in calc_names])
+
+    initial = ca.vertcat(
+        P["p_P_start"], P["p_N_start"], P["p_P_load_start"], P["p_N_load_start"],
+        P["v_start"], P["y_start"], w, w_load,
+    )
+    h_lim = ph.step_limit(P["h_max"], P["tau_valve"], P["F_c"], P["M"], P["v_s"])
+    d = ph.DOMAIN
+    pressures = [X[n] for n in ("p_P", "p_N", "p_P_load", "p_N_load")]
+    ok = ca.logic_and(ca.fabs(X["y"]) <= d["y_max"], ca.fabs(X["v"]) <= d["v_max"])
+    for pr in pressures:
+        ok = ca.logic_and(ok, ca.logic_and(pr >= d["p_min"], pr <= d["p_max"]))
+    return ModelDefinition(
+        name="ElectropneumaticBench",
+        description="Electropneumatic bench: main actuator, load actuator and carriage (SPEC 2)",
+        variables=table, states=STATES, x=x, u=u, p=p,
+        rhs_expr=rhs, outputs_expr=outputs, initial_expr=initial, h_lim_expr=h_lim,
+        in_domain_expr=ok, equations_html=__doc__ or "",
+    )

@@ -1,0 +1,165 @@
+"""A model as the FMU build sees it: a variable table plus CasADi functions of (x, u, p).
+
+One :class:`ModelDefinition` is the single source for an FMU: its variable table generates
+``modelDescription.xml``, the C value-reference table and the documentation page, and its CasADi
+functions generate the C of the equations. The hand-written FMI wrapper only knows the shapes.
+
+Functions every model provides (``x`` states, ``u`` inputs, ``p`` parameters in table order):
+
+``rhs(x, u, p) -> dx``        the state derivative
+``outputs(x, u, p) -> y``     outputs followed by calculated locals, in table order
+``initial(p, u) -> x0``       the state at the end of initialisation
+``h_lim(p) -> h``             the internal RK4 step limit
+``in_domain(x, p) -> ok``     1 inside the operating domain, 0 outside
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import cached_property
+from typing import Literal
+
+import casadi as ca
+
+Causality = Literal["parameter", "input", "output", "local"]
+Variability = Literal["constant", "fixed", "tunable", "continuous"]
+
+
+@dataclass(frozen=True)
+class Variable:
+    """One variable of an FMU: FMI 2.0 attributes, start value, unit and meaning."""
+
+    name: str
+    causality: Causality
+    variability: Variability
+    start: float | int | None
+    unit: str
+    description: str
+    type: Literal["Real", "Integer"] = "Real"
+    enum: dict[int, str] | None = None  # documentation of the values of an Integer parameter
+
+
+@dataclass
+class ModelDefinition:
+    """Variable table and symbolic equations of one FMU."""
+
+    name: str
+    description: str
+    variables: tuple[Variable, ...]
+    states: tuple[str, ...]
+    x: ca.SX
+    u: ca.SX
+    p: ca.SX
+    rhs_expr: ca.SX
+    outputs_expr: ca.SX
+    initial_expr: ca.SX
+    h_lim_expr: ca.SX
+    in_domain_expr: ca.SX
+    equations_html: str = ""
+    extra_docs: dict[str, str] = field(default_factory=dict)
+
+    # -- the variable table, by role -------------------------------------------------------
+    def _names(self, *causality: str, variability: tuple[str, ...] | None = None) -> tuple[str, ...]:
+        return tuple(
+            v.name
+            for v in self.variables
+            if v.causality in causality and (variability is None or v.variability in variability)
+        )
+
+    @property
+    def inputs(self) -> tuple[str, ...]:
+        return self._names("input")
+
+    @property
+    def parameters(self) -> tuple[str, ...]:
+        """Parameters settable by the user (causality parameter), in table order = ``p``."""
+        return self._names("parameter")
+
+    @property
+    def calculated(self) -> tuple[str, ...]:
+        """Outputs, then continuous locals: the rows of ``outputs(x, u, p)``."""
+        return self._names("output") + self._names("local", variability=("continuous",))
+
+    @property
+    def constants(self) -> tuple[Variable, ...]:
+        return tuple(v for v in self.variables if v.variability == "constant")
+
+    def variable(self, name: str) -> Variable:
+        for v in self.variables:
+            if v.name == name:
+                return v
+        raise KeyError(f"{self.name} has no variable {name!r}")
+
+    def defaults(self) -> dict[str, float]:
+        """Default values of the parameters, by name."""
+        return {n: float(self.variable(n).start) for n in self.parameters}  # type: ignore[arg-type]
+
+    def parameter_vector(self, overrides: dict[str, float] | None = None) -> list[float]:
+        """``p`` in table order from the defaults and ``overrides`` (unknown names refused)."""
+        values = self.defaults()
+        for key, value in (overrides or {}).items():
+            if key not in values:
+                raise KeyError(f"{self.name} has no parameter {key!r}; known: {', '.join(values)}")
+            values[key] = float(value)
+        return [values[n] for n in self.parameters]
+
+    # -- CasADi functions ---------------------------------------------------------------------
+    @cached_property
+    def rhs(self) -> ca.Function:
+        return ca.Function("rhs", [self.x, self.u, self.p], [self.rhs_expr], ["x", "u", "p"], ["dx"])
+
+    @cached_property
+    def outputs(self) -> ca.Function:
+        return ca.Function("outputs", [self.x, self.u, self.p], [self.outputs_expr], ["x", "u", "p"], ["y"])
+
+    @cached_property
+    def initial(self) -> ca.Function:
+        return ca.Function("initial", [self.p, self.u], [self.initial_expr], ["p", "u"], ["x0"])
+
+    @cached_property
+    def h_lim(self) -> ca.Function:
+        return ca.Function("h_lim", [self.p], [self.h_lim_expr], ["p"], ["h_lim"])
+
+    @cached_property
+    def in_domain(self) -> ca.Function:
+        return ca.Function("in_domain", [self.x, self.p], [self.in_domain_expr], ["x", "p"], ["ok"])
+
+    @cached_property
+    def rk4_substep(self) -> ca.Function:
+        """One classical RK4 step of length ``dt`` with inputs held (zero-order hold)."""
+        dt = ca.SX.sym("dt")
+        f = self.rhs
+        k1 = f(self.x, self.u, self.p)
+        k2 = f(self.x + dt / 2 * k1, self.u, self.p)
+        k3 = f(self.x + dt / 2 * k2, self.u, self.p)
+        k4 = f(self.x + dt * k3, self.u, self.p)
+        x_next = self.x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        return ca.Function(
+            "rk4_substep", [self.x, self.u, self.p, dt], [x_next], ["x", "u", "p", "dt"], ["x_next"]
+        )
+
+    def output_dependencies(self) -> dict[str, list[str]]:
+        """Exact direct feedthrough: for each output, the inputs it depends on (Jacobian sparsity)."""
+        jac = ca.jacobian(self.outputs_expr, self.u)
+        sp = jac.sparsity()
+        deps: dict[str, list[str]] = {}
+        for i, name in enumerate(self.calculated):
+            deps[name] = [self.inputs[j] for j in range(len(self.inputs)) if sp.has_nz(i, j)]
+        return deps
+
+    def initial_dependencies(self) -> dict[str, list[str]]:
+        """For each calculated variable at initialisation: the parameters and inputs it depends on."""
+        y0 = ca.substitute(self.outputs_expr, self.x, self.initial_expr)
+        known = ca.vertcat(self.u, self.p)
+        names = self.inputs + self.parameters
+        sp = ca.jacobian(y0, known).sparsity()
+        return {
+            name: [names[j] for j in range(len(names)) if sp.has_nz(i, j)]
+            for i, name in enumerate(self.calculated)
+        }
+
+
+def symbols(names: tuple[str, ...] | list[str]) -> tuple[ca.SX, dict[str, ca.SX]]:
+    """A column of CasADi symbols named ``names`` and a dict to reach each by name."""
+    vec = ca.vertcat(*[ca.SX.sym(n) for n in names]) if names else ca.SX(0, 1)
+    return vec, {n: vec[i] for i, n in enumerate(names)}

@@ -1,0 +1,256 @@
+"""The co-simulation master: slaves, a sampled controller, sources and named connections.
+
+The master owns a *bus*: one float per signal, named ``block.variable`` (``bench.y``,
+``load_pid.u_load``, ``controller.u``, ``F_ref``). Connections copy a bus signal into a slave input
+before the slave steps. Time is ``t_k = t0 + k*h`` from the integer step counter ``k``.
+
+One macro step ``k`` (SPEC 5), for the slaves in the order they were added:
+
+Gauss-Seidel (default)
+    1. the controller reads its measurements from the bus (the slaves' outputs at ``t_k``) and
+       the sources at ``t_k``; its command is held over ``[t_k, t_{k+1})`` (zero-order hold);
+    2. each slave in turn takes its inputs from the bus, as it is at that moment, steps to
+       ``t_{k+1}`` and writes its outputs back: a slave later in the order sees the outputs an
+       earlier one produced in this step (the bench sees ``u_load(t_{k+1})``).
+Jacobi
+    1. as above;
+    2. each slave takes its inputs from the bus and writes its outputs at ``t_k`` (direct
+       feedthrough resolved in order); then every slave steps; then every slave writes its
+       outputs at ``t_{k+1}``: every slave sees values at ``t_k`` only (the bench sees
+       ``u_load(t_k)``).
+
+Observers are called once per macro step, after it, with the bus as it was at ``t_k`` (after the
+controller), the controller's output and the inputs each slave was given for the step.
+"""
+
+from __future__ import annotations
+
+import signal
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Literal, Protocol
+
+import numpy as np
+
+from controller.base import Controller, ControlOutput, Measurement, Reference
+
+from .slaves import Slave, SlaveError
+
+Order = Literal["gauss-seidel", "jacobi"]
+
+
+class Observer(Protocol):
+    """Receives every macro step; see the module docstring for what it is given."""
+
+    def observe(self, k: int, bus_k: list[float], control: ControlOutput, applied: list[list[float]]) -> None: ...
+
+
+class Interrupted(RuntimeError):
+    """The run was stopped by the user (Ctrl-C or SIGTERM) at a macro step."""
+
+
+@dataclass
+class _ControllerBlock:
+    controller: Controller
+    measured: list[int]  # bus indices of y, v, a, p_P, p_N
+    reference: np.ndarray  # (4, N): y_ref and its derivatives at t_k
+    outputs: list[int]  # bus indices of controller.u, sigma, ...
+
+
+@dataclass
+class Master:
+    """Steps the slaves and the controller; see the module docstring for the order."""
+
+    step: float
+    order: Order = "gauss-seidel"
+    start_time: float = 0.0
+    slaves: list[Slave] = field(default_factory=list)
+    signals: list[str] = field(default_factory=list)
+    _connections: list[tuple[str, str]] = field(default_factory=list)
+    _sources: dict[str, np.ndarray] = field(default_factory=dict)
+    _controller: _ControllerBlock | None = None
+    _controller_cfg: tuple[Controller, str, Callable[[int], np.ndarray] | np.ndarray] | None = None
+
+    def __post_init__(self) -> None:
+        if self.order not in ("gauss-seidel", "jacobi"):
+            raise ValueError(f"order must be 'gauss-seidel' or 'jacobi', not {self.order!r}")
+        if not self.step > 0:
+            raise ValueError(f"the macro step must be > 0 (got {self.step})")
+
+    # -- building the system -------------------------------------------------------------------
+    def add_slave(self, slave: Slave) -> None:
+        if any(s.name == slave.name for s in self.slaves):
+            raise ValueError(f"a slave named {slave.name!r} exists already")
+        self.slaves.append(slave)
+        self.signals += [f"{slave.name}.{o}" for o in slave.outputs]
+
+    def add_source(self, name: str, values: np.ndarray) -> None:
+        """A signal given at every sample ``t_k`` (``values[k]``), for example ``F_ref``."""
+        self._sources[name] = np.asarray(values, dtype=float)
+        self.signals.append(name)
+
+    def set_controller(self, controller: Controller, plant: str, reference: np.ndarray) -> None:
+        """Sample ``controller`` every step on ``plant``'s outputs y, v, a, p_P, p_N.
+
+        ``reference`` has shape ``(4, N)``: ``y_ref`` and its first three derivatives at ``t_k``.
+        Its outputs are on the bus as ``controller.u``, ``controller.sigma``, ...
+        """
+        self._controller_cfg = (controller, plant, reference)
+        self.signals += [f"controller.{f}" for f in ControlOutput._fields]
+
+    def connect(self, source: str, target: str) -> None:
+        """Feed bus signal ``source`` (``block.variable``) into slave input ``target``."""
+        self._connections.append((source, target))
+
+    # -- running ---------------------------------------------------------------------------------
+    def _index(self, name: str, what: str) -> int:
+        try:
+            return self.signals.index(name)
+        except ValueError:
+            raise ValueError(f"{what}: no signal {name!r}; known: {', '.join(self.signals)}") from None
+
+    def _plans(self) -> list[list[int]]:
+        """For each slave, the bus index feeding each of its inputs."""
+        plans: list[list[int]] = []
+        wired = {}
+        for source, target in self._connections:
+            wired[target] = self._index(source, f"connect({source!r}, {target!r})")
+        for slave in self.slaves:
+            plan = []
+            for inp in slave.inputs:
+                key = f"{slave.name}.{inp}"
+                if key not in wired:
+                    raise ValueError(f"input {key} is not connected")
+                plan.append(wired[key])
+            plans.append(plan)
+        known_inputs = {f"{s.name}.{i}" for s in self.slaves for i in s.inputs}
+        for target in wired:
+            if target not in known_inputs:
+                raise ValueError(f"connect(..., {target!r}): no such slave input")
+        return plans
+
+    def run(
+        self,
+        n_steps: int,
+        parameters: dict[str, dict[str, float]] | None = None,
+        observers: Sequence[Observer] = (),
+        progress: Callable[[int], None] | None = None,
+        progress_every: int = 5000,
+    ) -> int:
+        """Set the slaves up, run ``n_steps`` macro steps, terminate; return the steps done.
+
+        Raises :class:`SlaveError` or :class:`Interrupted` with ``.steps_done`` set, after the
+        observers have seen every completed step.
+        """
+        parameters = parameters or {}
+        for name in parameters:
+            if all(s.name != name for s in self.slaves):
+                raise ValueError(f"parameters given for unknown slave {name!r}")
+        plans = self._plans()
+        h, t0 = self.step, self.start_time
+        bus = [0.0] * len(self.signals)
+        src = [(self._index(n, "source"), v) for n, v in self._sources.items()]
+        for _, v in src:
+            if v.shape[0] < n_steps:
+                raise ValueError(f"a source has {v.shape[0]} samples for {n_steps} steps")
+        ctrl = None
+        if self._controller_cfg is not None:
+            controller, plant, reference = self._controller_cfg
+            if abs(getattr(controller, "Ts", h) - h) > 1e-12 * h:
+                raise ValueError(f"the controller samples at Ts = {controller.Ts} s, the master steps at {h} s")
+            measured = [self._index(f"{plant}.{n}", "controller") for n in Measurement._fields]
+            outputs = [self._index(f"controller.{n}", "controller") for n in ControlOutput._fields]
+            ctrl = _ControllerBlock(controller, measured, np.asarray(reference, dtype=float), outputs)
+            if ctrl.reference.shape[1] < n_steps:
+                raise ValueError("the reference is shorter than the run")
+            controller.reset()
+
+        stop = {"signal": None}
+
+        def _on_signal(signum, _frame):
+            stop["signal"] = signum
+
+        previous = {}
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            try:
+                previous[sig] = signal.signal(sig, _on_signal)
+            except ValueError:  # not in the main thread (a Dask worker): no handler
+                pass
+        k = 0
+        try:
+            for i, slave in enumerate(self.slaves):
+                slave.setup(t0, parameters.get(slave.name, {}))
+                for j, value in enumerate(slave.get_outputs()):
+                    bus[self.signals.index(f"{slave.name}.{slave.outputs[j]}")] = value
+            k = self._loop(n_steps, bus, plans, src, ctrl, observers, progress, progress_every, stop)
+        except SlaveError as exc:
+            exc.steps_done = k  # type: ignore[attr-defined]
+            raise
+        finally:
+            for sig, handler in previous.items():
+                signal.signal(sig, handler)
+            for slave in self.slaves:
+                slave.terminate()
+        return k
+
+    def _loop(self, n_steps, bus, plans, src, ctrl, observers, progress, progress_every, stop) -> int:
+        h, t0 = self.step, self.start_time
+        slaves = self.slaves
+        out_idx = [[self.signals.index(f"{s.name}.{o}") for o in s.outputs] for s in slaves]
+        jacobi = self.order == "jacobi"
+        stepping = list(zip(slaves, plans, out_idx))
+        ref = ctrl.reference.T if ctrl is not None else None  # (N, 4) rows
+        src_rows = [(i, v) for i, v in src]
+        k = 0
+        try:
+            for k in range(n_steps):
+                t = t0 + k * h
+                for i, values in src_rows:
+                    bus[i] = float(values[k])
+                if ctrl is not None:
+                    m = Measurement(*[bus[i] for i in ctrl.measured])
+                    r = Reference(*ref[k].tolist())
+                    out = ctrl.controller.step(t, m, r)
+                    for i, value in zip(ctrl.outputs, out):
+                        bus[i] = value
+                else:
+                    out = ControlOutput(float("nan"))
+                bus_k = bus[:]
+                applied: list[list[float]] = []
+                if jacobi:
+                    for slave, plan, oi in stepping:
+                        values = [bus[i] for i in plan]
+                        slave.set_inputs(values)
+                        applied.append(values)
+                        for i, value in zip(oi, slave.get_outputs()):
+                            bus[i] = value
+                    bus_k = bus[:]
+                    for slave, _, _ in stepping:
+                        slave.do_step(t, h)
+                    for slave, _, oi in stepping:
+                        for i, value in zip(oi, slave.get_outputs()):
+                            bus[i] = value
+                else:
+                    for slave, plan, oi in stepping:
+                        values = [bus[i] for i in plan]
+                        slave.set_inputs(values)
+                        applied.append(values)
+                        slave.do_step(t, h)
+                        for i, value in zip(oi, slave.get_outputs()):
+                            bus[i] = value
+                for obs in observers:
+                    obs.observe(k, bus_k, out, applied)
+                if stop["signal"] is not None:
+                    raise Interrupted(f"interrupted by signal {stop['signal']} after {k + 1} of {n_steps} steps")
+                if progress is not None and (k + 1) % progress_every == 0:
+                    progress(k + 1)
+            k = n_steps
+        except Interrupted as exc:
+            exc.steps_done = k + 1  # type: ignore[attr-defined]
+            raise
+        except SlaveError as exc:
+            exc.steps_done = k  # type: ignore[attr-defined]
+            raise
+        if progress is not None:
+            progress(n_steps)
+        return k

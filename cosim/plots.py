@@ -1,0 +1,98 @@
+"""The paper's figures from a run (Figs. 2-7), as PNG files, written atomically.
+
+* ``fig2_F_ext.png``: the perturbation ``F_ext`` (and ``F_ref``);
+* ``fig3_position.png``: ``y`` and ``y_ref``;
+* ``fig4_error.png``: the tracking error ``e_y``;
+* ``fig5_command.png``: the command ``u``;
+* ``fig6_alpha_zoom.png``: the exponent ``alpha`` for 22.5 <= t <= 23 s;
+* ``fig7_overview.png``: position, error, command and alpha stacked, as the paper's Fig. 7.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+if TYPE_CHECKING:
+    from .run import RunResult
+
+ZOOM = (22.5, 23.0)
+
+
+def _save(fig, path: Path) -> Path:
+    tmp = path.with_name(f".{path.name}.part")
+    fig.savefig(tmp, dpi=110, format="png")
+    plt.close(fig)
+    os.replace(tmp, path)
+    return path
+
+
+def _axes(n: int = 1, height: float = 2.6):
+    fig, axes = plt.subplots(n, 1, figsize=(8, height * n), sharex=True, squeeze=False, layout="constrained")
+    for ax in axes[:, 0]:
+        ax.grid(True, alpha=0.3)
+    return fig, list(axes[:, 0])
+
+
+def paper_figures(result: RunResult, out: Path) -> list[Path]:
+    """Draw the figures of one run into ``out``; return the files written."""
+    tr = result.trace
+    t = tr["time"]
+    if t.size == 0:
+        return []
+    title = f"{result.scenario.name} ({result.scenario.controller.type})"
+    files = []
+
+    fig, (ax,) = _axes()
+    ax.plot(t, tr["F_ref"], "r:", lw=1, label="F_ref")
+    ax.plot(t, tr["F_ext"], "b-", lw=0.8, label="F_ext")
+    ax.set(xlabel="time (s)", ylabel="force (N)", title=f"Perturbation F_ext - {title}")
+    ax.legend(loc="upper right")
+    files.append(_save(fig, out / "fig2_F_ext.png"))
+
+    fig, (ax,) = _axes()
+    ax.plot(t, tr["y_ref"], "r:", lw=1.2, label="y_ref")
+    ax.plot(t, tr["y"], "b-", lw=0.8, label="y")
+    ax.set(xlabel="time (s)", ylabel="position (m)", title=f"Position - {title}")
+    ax.legend(loc="upper right")
+    files.append(_save(fig, out / "fig3_position.png"))
+
+    fig, (ax,) = _axes()
+    ax.plot(t, tr["e"], "b-", lw=0.6)
+    ax.set(xlabel="time (s)", ylabel="e_y (m)", title=f"Tracking error - {title}")
+    files.append(_save(fig, out / "fig4_error.png"))
+
+    fig, (ax,) = _axes()
+    ax.plot(t, tr["u"], "b-", lw=0.3)
+    ax.set(xlabel="time (s)", ylabel="u (V)", title=f"Command - {title}")
+    files.append(_save(fig, out / "fig5_command.png"))
+
+    fig, (ax,) = _axes()
+    zoom = (t >= ZOOM[0]) & (t <= ZOOM[1])
+    if np.any(zoom) and not np.all(np.isnan(tr["alpha"][zoom])):
+        ax.step(t[zoom], tr["alpha"][zoom], "b-", lw=0.6, where="post")
+    else:
+        ax.text(0.5, 0.5, "no alpha in 22.5-23 s for this run", ha="center", transform=ax.transAxes)
+    ax.set(xlabel="time (s)", ylabel="alpha", title=f"Exponent alpha, 22.5-23 s - {title}", ylim=(-0.05, 1.05))
+    files.append(_save(fig, out / "fig6_alpha_zoom.png"))
+
+    fig, axes = _axes(4, 2.0)
+    axes[0].plot(t, tr["y_ref"], "r:", lw=1.2)
+    axes[0].plot(t, tr["y"], "b-", lw=0.8)
+    axes[0].set_ylabel("y (m)")
+    axes[1].plot(t, tr["e"], "b-", lw=0.6)
+    axes[1].set_ylabel("e_y (m)")
+    axes[2].plot(t, tr["u"], "b-", lw=0.3)
+    axes[2].set_ylabel("u (V)")
+    axes[3].plot(t, tr["alpha"], "b-", lw=0.3)
+    axes[3].set(ylabel="alpha", xlabel="time (s)", ylim=(-0.05, 1.05))
+    axes[0].set_title(title)
+    files.append(_save(fig, out / "fig7_overview.png"))
+    return files

@@ -1,0 +1,156 @@
+"""The recorder: an observer that computes the metrics from every macro step and keeps a trace.
+
+Rows are gathered in chunks of ``CHUNK`` macro steps. At the end of each chunk the metrics'
+running sums take the whole chunk (SPEC 5: never a decimated record), and the rows kept by the
+output's ``every`` are appended to the trace CSV on disk and to the in-memory trace. Memory is
+flat in the run length apart from the recorded trace itself (streamed to disk; kept in memory only
+at the recording rate).
+
+Metrics (SPEC 5), over the samples ``k = 0 .. N-1``:
+
+* ``energy = sum(u_k^2) * h`` (eq. 14 under zero-order hold);
+* ``mean_abs_error = mean(|y(t_k) - y_ref(t_k)|)`` with the bench's true position;
+* ``std_u``: population standard deviation of ``u`` (chunks merged with Chan's formula);
+* ``mean_alpha``: mean of the exponent (``None`` for a controller without one).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import IO
+
+import numpy as np
+
+#: The trace's columns, in file order (issue 4's interface).
+TRACE_COLUMNS = (
+    "time", "y_ref", "y", "e", "u", "alpha", "sigma", "sigma_dot", "F_ref", "F_ext",
+    "p_P", "p_N", "p_P_load", "p_N_load", "u_load", "v", "v_hat", "a", "a_hat", "u_eff",
+)
+
+CHUNK = 10_000
+
+
+@dataclass
+class MetricSums:
+    """Running sums of the metrics, merged chunk by chunk."""
+
+    n: int = 0
+    sum_u2: float = 0.0
+    sum_abs_e: float = 0.0
+    max_abs_e: float = 0.0
+    mean_u: float = 0.0
+    m2_u: float = 0.0
+    sum_alpha: float = 0.0
+    alpha_defined: bool = True
+
+    def add(self, u: np.ndarray, e: np.ndarray, alpha: np.ndarray) -> None:
+        n_b = u.size
+        if n_b == 0:
+            return
+        mean_b = float(np.mean(u))
+        m2_b = float(np.sum((u - mean_b) ** 2))
+        n_a = self.n
+        delta = mean_b - self.mean_u
+        total = n_a + n_b
+        self.mean_u += delta * n_b / total
+        self.m2_u += m2_b + delta * delta * n_a * n_b / total
+        self.n = total
+        self.sum_u2 += float(np.dot(u, u))
+        abs_e = np.abs(e)
+        self.sum_abs_e += float(np.sum(abs_e))
+        self.max_abs_e = max(self.max_abs_e, float(np.max(abs_e)))
+        if np.any(np.isnan(alpha)):
+            self.alpha_defined = False
+        else:
+            self.sum_alpha += float(np.sum(alpha))
+
+    def metrics(self, h: float) -> dict[str, float | None]:
+        if self.n == 0:
+            return {"energy": 0.0, "mean_abs_error": None, "max_abs_error": None, "std_u": None,
+                    "mean_u": None, "mean_alpha": None}
+        return {
+            "energy": self.sum_u2 * h,
+            "mean_abs_error": self.sum_abs_e / self.n,
+            "max_abs_error": self.max_abs_e,
+            "std_u": math.sqrt(self.m2_u / self.n),
+            "mean_u": self.mean_u,
+            "mean_alpha": self.sum_alpha / self.n if self.alpha_defined else None,
+        }
+
+
+@dataclass
+class Recorder:
+    """Observer of :class:`cosim.master.Master` for the bench system.
+
+    ``columns`` maps each trace column to where it is found: ``("bus", i)`` a bus signal at
+    ``t_k``, ``("applied", j)`` the ``j``-th input given to the slaves for the step (flattened),
+    ``("ref", r)`` row ``r`` of the reference array; ``time`` and ``e`` are derived.
+    """
+
+    step: float
+    columns: dict[str, tuple[str, int]]
+    reference: np.ndarray  # (4, N)
+    every: int = 1
+    csv_path: Path | None = None
+    keep: bool = True
+    sums: MetricSums = field(default_factory=MetricSums)
+    _rows: list[list[float]] = field(default_factory=list)
+    _applied: list[list[float]] = field(default_factory=list)
+    _k0: int = 0
+    _chunks: list[np.ndarray] = field(default_factory=list)
+    _file: IO[str] | None = None
+
+    def __post_init__(self) -> None:
+        missing = [c for c in TRACE_COLUMNS if c not in self.columns and c not in ("time", "e")]
+        if missing:
+            raise ValueError(f"the recorder has no source for {', '.join(missing)}")
+        if self.csv_path is not None:
+            self._file = open(self.csv_path, "w", encoding="ascii", newline="\n")  # noqa: SIM115
+            self._file.write(",".join(TRACE_COLUMNS) + "\n")
+
+    def observe(self, k: int, bus_k: list[float], control, applied: list[list[float]]) -> None:
+        self._rows.append(bus_k)
+        self._applied.append(applied[0] + applied[1] if len(applied) == 2 else sum(applied, []))
+        if len(self._rows) == CHUNK:
+            self.flush()
+
+    def flush(self) -> None:
+        """Fold the buffered rows into the metrics and the trace."""
+        if not self._rows:
+            return
+        bus = np.array(self._rows, dtype=float)
+        applied = np.array(self._applied, dtype=float)
+        n = bus.shape[0]
+        k = np.arange(self._k0, self._k0 + n)
+        ref = self.reference[:, self._k0:self._k0 + n]
+        cols: dict[str, np.ndarray] = {"time": k * self.step}
+        for name, (kind, i) in self.columns.items():
+            cols[name] = {"bus": bus, "applied": applied}[kind][:, i] if kind != "ref" else ref[i]
+        cols["e"] = cols["y"] - cols["y_ref"]
+        self.sums.add(cols["u"], cols["e"], cols["alpha"])
+        keep = (k % self.every) == 0
+        table = np.column_stack([cols[c][keep] for c in TRACE_COLUMNS])
+        if self.keep:
+            self._chunks.append(table)
+        if self._file is not None:
+            np.savetxt(self._file, table, fmt="%.17g", delimiter=",")
+        self._k0 += n
+        self._rows.clear()
+        self._applied.clear()
+
+    def close(self) -> None:
+        self.flush()
+        if self._file is not None:
+            self._file.close()
+            self._file = None
+
+    @property
+    def steps(self) -> int:
+        return self._k0 + len(self._rows)
+
+    def trace(self) -> dict[str, np.ndarray]:
+        """The recorded trace as arrays by column name."""
+        table = np.concatenate(self._chunks) if self._chunks else np.zeros((0, len(TRACE_COLUMNS)))
+        return {c: table[:, i] for i, c in enumerate(TRACE_COLUMNS)}

@@ -1,0 +1,202 @@
+"""One run of a scenario: the bench system assembled, stepped, recorded and written out.
+
+:func:`run_scenario` is the API the CLI, the table, the sweeps and the tests call. It returns a
+:class:`RunResult` (trace, metrics, scenario, status) and, given an output folder, writes
+``trace.csv``, ``metrics.json``, ``scenario.yaml`` and the figures there, each atomically.
+A run that fails midway (a slave error, Ctrl-C) keeps its trace up to that point and says why
+in ``metrics.json`` (``status``, ``error``).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import tempfile
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from controller.base import Controller, ControlOutput, Measurement
+
+from . import reference as refs
+from .master import Interrupted, Master
+from .recorder import Recorder
+from .scenario import Scenario
+from .slaves import FMUSlave, Slave, SlaveError
+
+BENCH_OUTPUTS = ("y", "v", "a", "p_P", "p_N", "p_P_load", "p_N_load", "F_ext", "u_eff")
+
+
+@dataclass
+class RunResult:
+    """What a run produced; ``status`` is ``ok``, ``failed`` or ``interrupted``."""
+
+    scenario: Scenario
+    trace: dict[str, np.ndarray]
+    metrics: dict[str, Any]
+    status: str
+    error: str | None = None
+    out_dir: Path | None = None
+    files: list[Path] = field(default_factory=list)
+
+    @property
+    def ok(self) -> bool:
+        return self.status == "ok"
+
+
+def position_reference(scenario: Scenario) -> np.ndarray:
+    """``y_ref`` and its first three derivatives at every sample, shape ``(4, N)``."""
+    cfg = scenario.reference
+    t = np.arange(scenario.n_steps) * scenario.step
+    if cfg.kind == "paper":
+        sig = refs.paper_position_reference(scenario.duration)
+    elif cfg.kind == "sine":
+        sig = refs.sine_reference(cfg.amplitude, cfg.frequency, cfg.phase, cfg.offset)
+    else:
+        sig = refs.constant_reference(cfg.offset)
+    return sig.evaluate(t, order=3)
+
+
+def load_reference(scenario: Scenario) -> np.ndarray:
+    """``F_ref`` at every sample (N)."""
+    cfg = scenario.load
+    t = np.arange(scenario.n_steps) * scenario.step
+    if cfg.kind == "sine":
+        return refs.sine_reference(cfg.amplitude, cfg.frequency, cfg.phase, cfg.offset).evaluate(t, 0)[0]
+    if cfg.kind == "constant":
+        return np.full(t.shape, cfg.offset)
+    return np.zeros(t.shape)
+
+
+def make_controller(scenario: Scenario) -> Controller:
+    """The scenario's controller (a paper law or a user class) with its sensing chain."""
+    from controller.factory import make_controller as factory
+
+    cfg = scenario.controller.model_dump(exclude_none=True)
+    return factory(cfg, scenario.sensing.model_dump(), Ts=scenario.step, seed=scenario.seed)
+
+
+def default_slaves(scenario: Scenario, fmu_dir: Path | None = None) -> tuple[Slave, Slave | None]:
+    """The bench FMU and (unless the load is ``none``) the load-PID FMU, built if needed."""
+    from fmu_plant.build import build_all
+
+    paths = build_all() if fmu_dir is None else {
+        "ElectropneumaticBench": fmu_dir / "ElectropneumaticBench.fmu",
+        "LoadForcePID": fmu_dir / "LoadForcePID.fmu",
+    }
+    bench = FMUSlave(paths["ElectropneumaticBench"], "bench", inputs=("u", "u_load"), outputs=BENCH_OUTPUTS)
+    pid = None
+    if scenario.load.kind != "none":
+        pid = FMUSlave(paths["LoadForcePID"], "load_pid", inputs=("F_ref", "F_meas"), outputs=("u_load",))
+    return bench, pid
+
+
+def build_master(
+    scenario: Scenario, bench: Slave, pid: Slave | None, controller: Controller
+) -> tuple[Master, np.ndarray, dict[str, tuple[str, int]]]:
+    """Wire the system of SPEC 5: controller -> bench.u, F_ref/F_ext -> PID -> bench.u_load."""
+    master = Master(step=scenario.step, order=scenario.master.order)
+    y_ref = position_reference(scenario)
+    F_ref = load_reference(scenario)
+    if pid is not None:
+        master.add_slave(pid)
+    master.add_slave(bench)
+    master.add_source("F_ref", F_ref)
+    master.set_controller(controller, plant=bench.name, reference=y_ref)
+    master.connect("controller.u", f"{bench.name}.u")
+    if pid is not None:
+        master.connect("F_ref", f"{pid.name}.F_ref")
+        master.connect(f"{bench.name}.F_ext", f"{pid.name}.F_meas")
+        master.connect(f"{pid.name}.u_load", f"{bench.name}.u_load")
+        applied_u_load = 2 + 1  # pid takes (F_ref, F_meas), then the bench (u, u_load)
+    else:
+        master.add_source("zero", np.zeros(scenario.n_steps))
+        master.connect("zero", f"{bench.name}.u_load")
+        applied_u_load = 1
+    sig = master.signals.index
+    columns: dict[str, tuple[str, int]] = {
+        "y_ref": ("ref", 0),
+        "F_ref": ("bus", sig("F_ref")),
+        "u_load": ("applied", applied_u_load),
+    }
+    for name in ControlOutput._fields:
+        columns[name] = ("bus", sig(f"controller.{name}"))
+    for name in ("y", "F_ext", "p_P", "p_N", "p_P_load", "p_N_load", "v", "a", "u_eff"):
+        columns[name] = ("bus", sig(f"{bench.name}.{name}"))
+    assert set(Measurement._fields) <= set(BENCH_OUTPUTS)
+    return master, y_ref, columns
+
+
+def _atomic_write(path: Path, text: str) -> None:
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
+    with os.fdopen(fd, "w", encoding="utf-8") as f:
+        f.write(text)
+    os.replace(tmp, path)
+
+
+def run_scenario(
+    scenario: Scenario,
+    out_dir: str | Path | None = None,
+    *,
+    slaves: tuple[Slave, Slave | None] | None = None,
+    controller: Controller | None = None,
+    progress: Callable[[int], None] | None = None,
+    plots: bool | None = None,
+) -> RunResult:
+    """Run ``scenario``; write its results into ``out_dir`` when given (see the module doc)."""
+    out = Path(out_dir) if out_dir is not None else None
+    if out is not None:
+        out.mkdir(parents=True, exist_ok=True)
+    controller = controller or make_controller(scenario)
+    bench, pid = slaves or default_slaves(scenario)
+    master, y_ref, columns = build_master(scenario, bench, pid, controller)
+    part = out / ".trace.csv.part" if out is not None and scenario.output.trace else None
+    recorder = Recorder(
+        step=scenario.step, columns=columns, reference=y_ref, every=scenario.output.every, csv_path=part
+    )
+    parameters = {bench.name: dict(scenario.bench)}
+    if pid is not None:
+        parameters[pid.name] = dict(scenario.load.pid)
+    status, error = "ok", None
+    wall0 = time.perf_counter()
+    try:
+        steps = master.run(scenario.n_steps, parameters, observers=[recorder], progress=progress)
+    except Interrupted as exc:
+        status, error, steps = "interrupted", str(exc), getattr(exc, "steps_done", recorder.steps)
+    except SlaveError as exc:
+        status, error, steps = "failed", str(exc), getattr(exc, "steps_done", recorder.steps)
+    wall = time.perf_counter() - wall0
+    recorder.close()
+    metrics: dict[str, Any] = {
+        **recorder.sums.metrics(scenario.step),
+        "status": status,
+        "error": error,
+        "steps": recorder.steps,
+        "steps_planned": scenario.n_steps,
+        "simulated_s": recorder.steps * scenario.step,
+        "wall_s": wall,
+        "real_time_factor": recorder.steps * scenario.step / wall if wall > 0 else None,
+        "order": scenario.master.order,
+        "scenario": scenario.name,
+        "python": platform.python_version(),
+    }
+    del steps
+    result = RunResult(scenario, recorder.trace(), metrics, status, error, out)
+    if out is not None:
+        if part is not None:
+            os.replace(part, out / "trace.csv")
+            result.files.append(out / "trace.csv")
+        _atomic_write(out / "scenario.yaml", scenario.to_yaml())
+        result.files.append(out / "scenario.yaml")
+        if plots if plots is not None else scenario.output.plots:
+            from .plots import paper_figures
+
+            result.files += paper_figures(result, out)
+        _atomic_write(out / "metrics.json", json.dumps(metrics, indent=2, allow_nan=False) + "\n")
+        result.files.append(out / "metrics.json")
+    return result

@@ -1,0 +1,229 @@
+"""Co-simulation slaves behind one small protocol: FMUs through FMPy, and plain-Python slaves.
+
+Call order (the master keeps it; a slave may rely on it):
+
+1. ``setup(start_time, parameters)`` once: instantiate, set parameters, initialise.
+2. Every macro step ``k``: ``set_inputs(values)`` (in the order of ``inputs``), possibly
+   ``get_outputs()`` (then at ``t_k``, reflecting the inputs just set: direct feedthrough),
+   ``do_step(t_k, h)``, then ``get_outputs()`` at ``t_{k+1}``.
+3. ``terminate()`` once, also after a failure; it frees what ``setup`` acquired.
+
+Every failure of a slave is raised as :class:`SlaveError`, naming the slave.
+"""
+
+from __future__ import annotations
+
+import math
+import shutil
+import tempfile
+from collections.abc import Callable, Mapping, Sequence
+from pathlib import Path
+from typing import Protocol, runtime_checkable
+
+
+class SlaveError(RuntimeError):
+    """A slave refused a call or failed a step; ``str()`` names the slave and the time."""
+
+
+@runtime_checkable
+class Slave(Protocol):
+    """What the master needs of a slave (see the module docstring for the call order)."""
+
+    name: str
+    inputs: tuple[str, ...]
+    outputs: tuple[str, ...]
+
+    def setup(self, start_time: float, parameters: Mapping[str, float]) -> None: ...
+
+    def set_inputs(self, values: Sequence[float]) -> None: ...
+
+    def do_step(self, t: float, h: float) -> None: ...
+
+    def get_outputs(self) -> list[float]: ...
+
+    def terminate(self) -> None: ...
+
+
+class FMUSlave:
+    """An FMI 2.0 Co-Simulation FMU driven through FMPy's ``FMU2Slave``.
+
+    ``inputs`` and ``outputs`` select and order the variables the master exchanges (default: all
+    inputs and outputs of the model description; locals may be named as outputs too).
+    """
+
+    def __init__(
+        self,
+        path: str | Path,
+        name: str,
+        inputs: Sequence[str] | None = None,
+        outputs: Sequence[str] | None = None,
+        logger: Callable[[str], None] | None = None,
+    ) -> None:
+        from fmpy import read_model_description
+
+        self.path = Path(path)
+        self.name = name
+        if not self.path.exists():
+            raise SlaveError(f"{name}: no FMU at {self.path} (build it with 'cosim build-fmu')")
+        self.description = read_model_description(str(self.path))
+        self._vars = {v.name: v for v in self.description.modelVariables}
+        self.inputs = tuple(inputs) if inputs is not None else tuple(
+            v.name for v in self.description.modelVariables if v.causality == "input"
+        )
+        self.outputs = tuple(outputs) if outputs is not None else tuple(
+            v.name for v in self.description.modelVariables if v.causality == "output"
+        )
+        for n in self.inputs + self.outputs:
+            if n not in self._vars:
+                raise SlaveError(f"{name}: the FMU has no variable {n!r}")
+        self._in_vr = [self._vars[n].valueReference for n in self.inputs]
+        self._out_vr = [self._vars[n].valueReference for n in self.outputs]
+        self._logger = logger
+        self._fmu = None
+        self._unzipdir: str | None = None
+        self.messages: list[str] = []
+
+    def _log(self, component, instanceName, status, category, message):  # noqa: N803 - FMI names
+        text = message.decode(errors="replace") if isinstance(message, bytes) else str(message)
+        self.messages.append(text)
+        if self._logger is not None:
+            self._logger(f"{self.name}: {text}")
+
+    def setup(self, start_time: float, parameters: Mapping[str, float]) -> None:
+        from ctypes import byref
+
+        from fmpy import calloc, extract, free
+        from fmpy.fmi2 import (
+            FMU2Slave,
+            fmi2CallbackAllocateMemoryTYPE,
+            fmi2CallbackFreeMemoryTYPE,
+            fmi2CallbackFunctions,
+            fmi2CallbackLoggerTYPE,
+        )
+        from fmpy.logging import addLoggerProxy
+
+        self._unzipdir = extract(str(self.path), tempfile.mkdtemp(prefix=f"cosim-{self.name}-"))
+        fmu = FMU2Slave(
+            guid=self.description.guid,
+            unzipDirectory=self._unzipdir,
+            modelIdentifier=self.description.coSimulation.modelIdentifier,
+            instanceName=self.name,
+        )
+        self._fmu = fmu
+        # The FMU's log lines are kept (self.messages) so a failure can say why; the callback
+        # structure must live as long as the instance.
+        self._callbacks = fmi2CallbackFunctions()
+        self._callbacks.logger = fmi2CallbackLoggerTYPE(self._log)
+        self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        addLoggerProxy(byref(self._callbacks))  # formats the FMU's printf-style messages
+        try:
+            fmu.instantiate(callbacks=self._callbacks, loggingOn=False)
+            fmu.setupExperiment(startTime=start_time)
+            for key, value in parameters.items():
+                var = self._vars.get(key)
+                if var is None or var.causality != "parameter":
+                    raise SlaveError(f"{self.name}: the FMU has no parameter {key!r}")
+                if var.type == "Integer":
+                    fmu.setInteger([var.valueReference], [int(value)])
+                else:
+                    fmu.setReal([var.valueReference], [float(value)])
+            fmu.enterInitializationMode()
+            fmu.exitInitializationMode()
+        except SlaveError:
+            raise
+        except Exception as exc:
+            raise SlaveError(f"{self.name}: initialisation failed: {self._why(exc)}") from None
+
+    def _why(self, exc: Exception) -> str:
+        last = f" ({self.messages[-1]})" if self.messages else ""
+        return f"{exc}{last}"
+
+    def set_inputs(self, values: Sequence[float]) -> None:
+        self._fmu.setReal(self._in_vr, values)
+
+    def do_step(self, t: float, h: float) -> None:
+        try:
+            self._fmu.doStep(currentCommunicationPoint=t, communicationStepSize=h)
+        except Exception as exc:
+            raise SlaveError(f"{self.name}: step at t = {t:.9g} s failed: {self._why(exc)}") from None
+
+    def get_outputs(self) -> list[float]:
+        return self._fmu.getReal(self._out_vr)
+
+    def terminate(self) -> None:
+        fmu, self._fmu = self._fmu, None
+        if fmu is not None:
+            try:
+                fmu.terminate()
+            except Exception:  # noqa: BLE001, S110 - a failed FMU may refuse terminate; still free it
+                pass
+            try:
+                fmu.freeInstance()
+            except Exception:  # noqa: BLE001, S110
+                pass
+        if self._unzipdir is not None:
+            shutil.rmtree(self._unzipdir, ignore_errors=True)
+            self._unzipdir = None
+
+
+class PythonSlave:
+    """A slave made of plain Python functions, for tests and quick models.
+
+    ``derivative(x, u, params) -> dx`` and ``output(x, u, params) -> y`` work on lists of floats;
+    ``do_step`` integrates with ``substeps`` RK4 steps, inputs held (zero-order hold).
+    """
+
+    def __init__(
+        self,
+        name: str,
+        inputs: Sequence[str],
+        outputs: Sequence[str],
+        x0: Sequence[float],
+        derivative: Callable[[list[float], Sequence[float], Mapping[str, float]], list[float]],
+        output: Callable[[list[float], Sequence[float], Mapping[str, float]], list[float]],
+        substeps: int = 1,
+    ) -> None:
+        self.name = name
+        self.inputs = tuple(inputs)
+        self.outputs = tuple(outputs)
+        self._x0 = list(x0)
+        self._f = derivative
+        self._g = output
+        self._substeps = substeps
+        self.x: list[float] = list(x0)
+        self.u: list[float] = [0.0] * len(self.inputs)
+        self.params: dict[str, float] = {}
+        self.time = 0.0
+
+    def setup(self, start_time: float, parameters: Mapping[str, float]) -> None:
+        self.time = start_time
+        self.x = list(self._x0)
+        self.params = dict(parameters)
+
+    def set_inputs(self, values: Sequence[float]) -> None:
+        if any(not math.isfinite(v) for v in values):
+            raise SlaveError(f"{self.name}: non-finite input {list(values)}")
+        self.u = list(values)
+
+    def do_step(self, t: float, h: float) -> None:
+        if abs(t - self.time) > 1e-6 * h:
+            raise SlaveError(f"{self.name}: communication point {t:.16g} differs from the slave's time {self.time:.16g}")
+        dt = h / self._substeps
+        x = self.x
+        for _ in range(self._substeps):
+            k1 = self._f(x, self.u, self.params)
+            k2 = self._f([a + dt / 2 * b for a, b in zip(x, k1)], self.u, self.params)
+            k3 = self._f([a + dt / 2 * b for a, b in zip(x, k2)], self.u, self.params)
+            k4 = self._f([a + dt * b for a, b in zip(x, k3)], self.u, self.params)
+            x = [a + dt / 6 * (b + 2 * c + 2 * d + e) for a, b, c, d, e in zip(x, k1, k2, k3, k4)]
+        if any(not math.isfinite(v) for v in x):
+            raise SlaveError(f"{self.name}: the state became non-finite at t = {t + h:.9g} s")
+        self.x = x
+        self.time = t + h
+
+    def get_outputs(self) -> list[float]:
+        return list(self._g(self.x, self.u, self.params))
+
+    def terminate(self) -> None:
+        """Nothing to free."""

@@ -9,7 +9,8 @@ message names the file, the line and the key path, for instance::
     scenarios/paper/bad.yaml:12: bench.M: must be > 0 (got -3.4)
 
 ``extends: base.yaml`` (a path relative to the file) merges the file over its base: mappings merge
-key by key, everything else is replaced.
+key by key, everything else is replaced. ``extends: [a.yaml, b.yaml]`` merges ``b`` over ``a``,
+then the file over both.
 """
 
 from __future__ import annotations
@@ -190,7 +191,9 @@ class Scenario(_Strict):
 
     name: str = Field(..., min_length=1, pattern=r"^[A-Za-z0-9_.\-]+$")
     description: str = ""
-    extends: str | None = Field(None, description="base scenario file, relative to this one")
+    extends: str | list[str] | None = Field(
+        None, description="base scenario file(s), relative to this one; later ones override earlier ones"
+    )
     duration: PositiveFloat = Field(60.0, description="simulated time (s)")
     step: PositiveFloat = Field(2e-4, description="macro step = controller sampling period Ts (s)")
     master: MasterConfig = MasterConfig()
@@ -225,6 +228,9 @@ class Scenario(_Strict):
         """The scenario as plain data with every default filled in and no ``extends``."""
         data = self.model_dump(mode="json")
         data.pop("extends", None)
+        names = {v: k for k, v in ph.FLOW_MODELS.items()}
+        if "flow_model" in data["bench"]:
+            data["bench"]["flow_model"] = names[int(data["bench"]["flow_model"])]
         return data
 
     def to_yaml(self) -> str:
@@ -311,22 +317,26 @@ def _read(path: Path, where: Where, chain: tuple[Path, ...] = ()) -> dict[str, A
         raise ScenarioError(f"{source}:{node.start_mark.line + 1}: a scenario is a mapping of keys")
     own: Where = {}
     data = _to_data(node, source, (), own)
-    base_name = data.get("extends")
-    if base_name is None:
+    bases = data.get("extends")
+    if bases is None:
         where.update(own)
         return data
-    if not isinstance(base_name, str):
-        line = own[("extends",)][1]
-        raise ScenarioError(f"{source}:{line}: extends: must be a file name")
-    base_path = (path.parent / base_name).resolve()
-    if not base_path.exists():
-        line = own[("extends",)][1]
-        raise ScenarioError(f"{source}:{line}: extends: no such file {base_name!r}")
-    base = _read(base_path, where, (*chain, path.resolve()))
-    base.pop("name", None)
-    base.pop("description", None)
+    if isinstance(bases, str):  # one base, or a list: later bases override earlier ones
+        bases = [bases]
+    line = own[("extends",)][1]
+    if not isinstance(bases, list) or not all(isinstance(b, str) for b in bases):
+        raise ScenarioError(f"{source}:{line}: extends: must be a file name or a list of file names")
+    merged: dict[str, Any] = {}
+    for base_name in bases:  # later bases override earlier ones, the file itself overrides all
+        base_path = (path.parent / base_name).resolve()
+        if not base_path.exists():
+            raise ScenarioError(f"{source}:{line}: extends: no such file {base_name!r}")
+        base = _read(base_path, where, (*chain, path.resolve()))
+        for key in ("name", "description", "extends"):
+            base.pop(key, None)
+        merged = _merge(merged, base)
     where.update(own)  # the variant's own keys point at the variant
-    return _merge(base, data)
+    return _merge(merged, data)
 
 
 def _locate(where: Where, loc: tuple[Any, ...], fallback: str) -> str:
@@ -352,7 +362,7 @@ def from_data(data: dict[str, Any], where: Where | None = None, source: str = "<
             message = "required key missing"
         if loc and loc[-1] in ("bench", "pid") and ":" in message:
             head, _, rest = message.partition(":")
-            if head.strip() in BENCH_PARAMETER_NAMES + PID_PARAMETER_NAMES:
+            if head.strip().isidentifier():
                 loc, message = (*loc, head.strip()), rest.strip()
         key = ".".join(loc) if loc else "(top level)"
         more = f" (and {len(exc.errors()) - 1} more problem(s))" if len(exc.errors()) > 1 else ""
@@ -373,5 +383,7 @@ def json_schema() -> str:
 
 
 def shipped() -> list[Path]:
-    """Every scenario file shipped under ``scenarios/`` (sweeps excluded)."""
-    return sorted(p for p in SCENARIO_ROOT.rglob("*.yaml") if "sweeps" not in p.parts)
+    """Every runnable scenario shipped under ``scenarios/`` (sweeps and ``_`` fragments excluded)."""
+    return sorted(
+        p for p in SCENARIO_ROOT.rglob("*.yaml") if "sweeps" not in p.parts and not p.name.startswith("_")
+    )

@@ -1,0 +1,217 @@
+"""The ``cosim`` command line. It only parses arguments and calls the API; see ``cosim --help``."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from . import scenario as sc
+
+EXIT_OK, EXIT_RUN_FAILED, EXIT_BAD_INPUT, EXIT_BUILD = 0, 1, 2, 3
+
+DESCRIPTION = """\
+Co-simulation of the perturbed electropneumatic bench of Tahoumi, Plestan, Ghanes and Barbot:
+a sliding-mode controller (twisting, linear, switching or continuous exponent) steps the bench
+FMU every 0.2 ms while a PID FMU drives the load actuator.
+
+Start with `cosim run` (the paper's switching run, results in results/paper-switching/), then
+`cosim table` (the paper's Table I from simulation). Scenarios are YAML files: `cosim list`
+shows the shipped ones, `cosim schema` prints their JSON schema.
+"""
+
+
+class CliError(Exception):
+    """A one-line error for the user, with its exit code."""
+
+    def __init__(self, message: str, code: int = EXIT_BAD_INPUT) -> None:
+        super().__init__(message)
+        self.code = code
+
+
+def _progress(total: int, label: str):
+    """A tqdm progress bar on a terminal, nothing otherwise."""
+    if not sys.stderr.isatty():
+        return None, lambda: None
+    from tqdm import tqdm
+
+    bar = tqdm(total=total, desc=label, unit="step", unit_scale=True, leave=False, file=sys.stderr)
+
+    def update(done: int) -> None:
+        bar.update(done - bar.n)
+
+    return update, bar.close
+
+
+def _load(path: str | None) -> tuple[sc.Scenario, Path]:
+    source = Path(path) if path else sc.DEFAULT_SCENARIO
+    return sc.load(source), source
+
+
+def _summary(result) -> str:
+    m = result.metrics
+    lines = [f"{result.scenario.name}: {m['status']} after {m['steps']} of {m['steps_planned']} steps "
+             f"({m['simulated_s']:.4g} s simulated in {m['wall_s']:.3g} s wall, "
+             f"{(m['real_time_factor'] or 0):.1f}x real time)"]
+    for key, label, unit in (("energy", "Energy", ""), ("mean_abs_error", "Mean(|e_y|)", " m"),
+                             ("std_u", "Std(u)", " V"), ("mean_alpha", "Mean(alpha)", "")):
+        value = m.get(key)
+        lines.append(f"  {label:<12} {'-' if value is None else f'{value:.4g}'}{unit}")
+    if result.out_dir is not None:
+        lines.append(f"  results in {result.out_dir}/")
+    return "\n".join(lines)
+
+
+def _build_fmus(force: bool = False) -> dict[str, Path]:
+    from fmu_plant.build import BuildError, build_all
+
+    try:
+        return build_all(force=force)
+    except BuildError as exc:
+        raise CliError(f"cosim: cannot build the FMUs: {exc}", EXIT_BUILD) from None
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from .run import run_scenario
+
+    scenario, _ = _load(args.scenario)
+    if args.duration is not None:
+        scenario = sc.from_data({**scenario.resolved(), "duration": args.duration})
+    out = Path(args.out) if args.out else Path("results") / scenario.name
+    _build_fmus()
+    update, close = _progress(scenario.n_steps, scenario.name)
+    try:
+        result = run_scenario(scenario, out, progress=update)
+    finally:
+        close()
+    print(_summary(result))
+    if not result.ok:
+        print(f"cosim: {scenario.name}: {result.status}: {result.error}", file=sys.stderr)
+        return EXIT_RUN_FAILED
+    return EXIT_OK
+
+
+def cmd_table(args: argparse.Namespace) -> int:
+    from . import table
+    from .run import run_scenario
+
+    folder = Path(args.scenarios)
+    prefix = "nominal-" if args.nominal else ""
+    out = Path(args.out)
+    _build_fmus()
+    metrics = {}
+    failed = []
+    for law in table.LAWS:
+        path = folder / f"{prefix}{law}.yaml"
+        if not path.exists():
+            raise CliError(f"cosim table: {path}: no such scenario")
+        scenario = sc.load(path)
+        if args.duration is not None:
+            scenario = sc.from_data({**scenario.resolved(), "duration": args.duration})
+        update, close = _progress(scenario.n_steps, scenario.name)
+        try:
+            result = run_scenario(scenario, out / scenario.name, progress=update)
+        finally:
+            close()
+        print(_summary(result), file=sys.stderr)
+        if not result.ok:
+            failed.append(f"{scenario.name}: {result.error}")
+        metrics[law] = result.metrics
+    files = table.write(metrics, out, "Table I (nominal bench)" if args.nominal else "Table I")
+    print(files[0].read_text())
+    print(f"written: {', '.join(str(f) for f in files)}", file=sys.stderr)
+    if failed:
+        print("cosim table: failed runs: " + "; ".join(failed), file=sys.stderr)
+        return EXIT_RUN_FAILED
+    return EXIT_OK
+
+
+def cmd_build(args: argparse.Namespace) -> int:
+    for name, path in _build_fmus(force=args.force).items():
+        print(f"{name}: {path}")
+    return EXIT_OK
+
+
+def cmd_validate(args: argparse.Namespace) -> int:
+    from fmpy.validation import validate_fmu
+
+    path = Path(args.fmu)
+    if not path.exists():
+        raise CliError(f"cosim validate: {path}: no such file")
+    try:
+        problems = validate_fmu(str(path))
+    except Exception as exc:  # noqa: BLE001 - a broken zip or XML is the user's input
+        raise CliError(f"cosim validate: {path}: {exc}") from None
+    for p in problems:
+        print(f"{path}: {p}")
+    print(f"{path}: {len(problems)} problem(s)")
+    return EXIT_OK if not problems else EXIT_RUN_FAILED
+
+
+def cmd_list(args: argparse.Namespace) -> int:
+    for path in sc.shipped():
+        try:
+            s = sc.load(path)
+            print(f"{str(path.relative_to(sc.SCENARIO_ROOT.parent)):<42} {s.controller.type:<11} {s.description}")
+        except sc.ScenarioError as exc:
+            print(f"{path}: invalid: {exc}")
+    return EXIT_OK
+
+
+def cmd_schema(args: argparse.Namespace) -> int:
+    print(sc.json_schema())
+    return EXIT_OK
+
+
+def parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="cosim", description=DESCRIPTION,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = p.add_subparsers(dest="command", metavar="COMMAND")
+    r = sub.add_parser("run", help="run one scenario (default: the paper's switching run)",
+                       description="Run one scenario and write trace.csv, metrics.json, scenario.yaml and "
+                                   "the paper's figures into the output folder.")
+    r.add_argument("scenario", nargs="?", help=f"scenario YAML (default: {sc.DEFAULT_SCENARIO.relative_to(sc.SCENARIO_ROOT.parent)})")
+    r.add_argument("--out", help="output folder (default: results/<scenario name>)")
+    r.add_argument("--duration", type=float, help="override the simulated time (s)")
+    r.set_defaults(func=cmd_run)
+    t = sub.add_parser("table", help="the paper's Table I from the four paper scenarios",
+                       description="Run the four paper scenarios and write Table I (Markdown and CSV) beside "
+                                   "the paper's numbers, with SPEC 8's acceptance bands.")
+    t.add_argument("--scenarios", default=str(sc.SCENARIO_ROOT / "paper"), help="folder of the paper scenarios")
+    t.add_argument("--nominal", action="store_true", help="use the nominal-bench variants")
+    t.add_argument("--out", default="results/table", help="output folder (default: results/table)")
+    t.add_argument("--duration", type=float, help="override the simulated time (s), for a quick look")
+    t.set_defaults(func=cmd_table)
+    b = sub.add_parser("build-fmu", help="build ElectropneumaticBench.fmu and LoadForcePID.fmu into build/fmus")
+    b.add_argument("--force", action="store_true", help="rebuild even if the cached build is current")
+    b.set_defaults(func=cmd_build)
+    v = sub.add_parser("validate", help="check an FMU's model description with FMPy")
+    v.add_argument("fmu", help="path to an .fmu file")
+    v.set_defaults(func=cmd_validate)
+    sub.add_parser("list", help="list the shipped scenarios").set_defaults(func=cmd_list)
+    sub.add_parser("schema", help="print the JSON schema of scenario files").set_defaults(func=cmd_schema)
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    p = parser()
+    args = p.parse_args(argv)
+    if args.command is None:
+        p.print_help()
+        return EXIT_BAD_INPUT
+    try:
+        return args.func(args)
+    except sc.ScenarioError as exc:
+        print(f"cosim: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except CliError as exc:
+        print(str(exc), file=sys.stderr)
+        return exc.code
+    except KeyboardInterrupt:
+        print("cosim: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

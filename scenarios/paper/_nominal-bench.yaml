@@ -1,0 +1,10 @@
+# The bench exactly as the controller's nominal model knows it (SPEC 2.2): no unmodelled effects.
+name: nominal-bench
+bench:
+  flow_model: polynomial
+  phi_scale: 1.0
+  psi_scale: 1.0
+  F_c: 0.0
+  tau_valve: 0.0
+  u_db: 0.0
+  T: 293.0

@@ -1,0 +1,50 @@
+"""The CLI with a table of argv cases: exit codes and one-line errors, never a traceback."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from cosim import cli
+
+
+@pytest.mark.parametrize(
+    "argv, code, stream, expect",
+    [
+        (["--help"], 0, "out", "cosim run"),
+        (["run", "--help"], 0, "out", "--out"),
+        ([], 2, "out", "COMMAND"),
+        (["run", "no/such.yaml"], 2, "err", "no/such.yaml: cannot read the scenario"),
+        (["validate", "no/such.fmu"], 2, "err", "no/such.fmu: no such file"),
+        (["list"], 0, "out", "scenarios/paper/switching.yaml"),
+        (["schema"], 0, "out", '"title": "Scenario"'),
+    ],
+)
+def test_cli_cases(argv, code, stream, expect, capsys):
+    try:
+        got = cli.main(argv)
+    except SystemExit as exc:  # argparse's --help
+        got = exc.code
+    out, err = capsys.readouterr()
+    assert got == code
+    text = out if stream == "out" else err
+    assert expect in text
+    if stream == "err":
+        assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
+
+
+def test_bad_scenario_exits_2_with_one_line_and_no_traceback(tmp_path):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("name: bad\nbench:\n  M: -1\n")
+    proc = subprocess.run([sys.executable, "-m", "cosim", "run", str(bad)], capture_output=True, text=True)
+    assert proc.returncode == 2
+    assert proc.stderr.strip() == f"cosim: {bad}:3: bench.M: must be > 0 (got -1.0)"
+
+
+def test_schema_command_prints_json(capsys):
+    assert cli.main(["schema"]) == 0
+    schema = json.loads(capsys.readouterr().out)
+    assert "controller" in schema["properties"]

@@ -26,6 +26,7 @@ controller), the controller's output and the inputs each slave was given for the
 from __future__ import annotations
 
 import signal
+from operator import itemgetter
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Literal, Protocol
@@ -135,7 +136,6 @@ class Master:
         parameters: dict[str, dict[str, float]] | None = None,
         observers: Sequence[Observer] = (),
         progress: Callable[[int], None] | None = None,
-        progress_every: int = 5000,
     ) -> int:
         """Set the slaves up, run ``n_steps`` macro steps, terminate; return the steps done.
 
@@ -182,7 +182,7 @@ class Master:
                 slave.setup(t0, parameters.get(slave.name, {}))
                 for j, value in enumerate(slave.get_outputs()):
                     bus[self.signals.index(f"{slave.name}.{slave.outputs[j]}")] = value
-            k = self._loop(n_steps, bus, plans, src, ctrl, observers, progress, progress_every, stop)
+            k = self._loop(n_steps, bus, plans, src, ctrl, observers, progress, stop)
         except SlaveError as exc:
             exc.steps_done = k  # type: ignore[attr-defined]
             raise
@@ -193,57 +193,66 @@ class Master:
                 slave.terminate()
         return k
 
-    def _loop(self, n_steps, bus, plans, src, ctrl, observers, progress, progress_every, stop) -> int:
+    def _loop(self, n_steps, bus, plans, src, ctrl, observers, progress, stop) -> int:
+        """The macro steps. Each slave's outputs (and the controller's) sit contiguously on the bus,
+        so they are written with one slice assignment; inputs are gathered with ``itemgetter``.
+        Reference rows and sources are converted to Python floats one chunk at a time, so memory
+        does not grow with the run length."""
         h, t0 = self.step, self.start_time
-        slaves = self.slaves
-        out_idx = [[self.signals.index(f"{s.name}.{o}") for o in s.outputs] for s in slaves]
         jacobi = self.order == "jacobi"
-        stepping = list(zip(slaves, plans, out_idx))
-        ref = ctrl.reference.T if ctrl is not None else None  # (N, 4) rows
-        src_rows = [(i, v) for i, v in src]
+        stepping = []
+        for slave, plan in zip(self.slaves, plans):
+            first = self.signals.index(f"{slave.name}.{slave.outputs[0]}")
+            gather = itemgetter(*plan) if len(plan) > 1 else (lambda b, i=plan[0]: (b[i],))
+            stepping.append((slave, gather, first, first + len(slave.outputs)))
+        if ctrl is not None:
+            measure = itemgetter(*ctrl.measured)
+            c0 = ctrl.outputs[0]
+            c1 = c0 + len(ctrl.outputs)
+            control_step = ctrl.controller.step
+        nan_output = ControlOutput(float("nan"))
+        chunk = 10_000
         k = 0
         try:
-            for k in range(n_steps):
-                t = t0 + k * h
-                for i, values in src_rows:
-                    bus[i] = float(values[k])
-                if ctrl is not None:
-                    m = Measurement(*[bus[i] for i in ctrl.measured])
-                    r = Reference(*ref[k].tolist())
-                    out = ctrl.controller.step(t, m, r)
-                    for i, value in zip(ctrl.outputs, out):
-                        bus[i] = value
-                else:
-                    out = ControlOutput(float("nan"))
-                bus_k = bus[:]
-                applied: list[list[float]] = []
-                if jacobi:
-                    for slave, plan, oi in stepping:
-                        values = [bus[i] for i in plan]
-                        slave.set_inputs(values)
-                        applied.append(values)
-                        for i, value in zip(oi, slave.get_outputs()):
-                            bus[i] = value
+            for k0 in range(0, n_steps, chunk):
+                k1 = min(k0 + chunk, n_steps)
+                ref_rows = ctrl.reference[:, k0:k1].T.tolist() if ctrl is not None else None
+                src_rows = [(i, v[k0:k1].tolist()) for i, v in src]
+                for k in range(k0, k1):
+                    t = t0 + k * h
+                    for i, values in src_rows:
+                        bus[i] = values[k - k0]
+                    if ctrl is not None:
+                        out = control_step(t, Measurement._make(measure(bus)), Reference._make(ref_rows[k - k0]))
+                        bus[c0:c1] = out
+                    else:
+                        out = nan_output
                     bus_k = bus[:]
-                    for slave, _, _ in stepping:
-                        slave.do_step(t, h)
-                    for slave, _, oi in stepping:
-                        for i, value in zip(oi, slave.get_outputs()):
-                            bus[i] = value
-                else:
-                    for slave, plan, oi in stepping:
-                        values = [bus[i] for i in plan]
-                        slave.set_inputs(values)
-                        applied.append(values)
-                        slave.do_step(t, h)
-                        for i, value in zip(oi, slave.get_outputs()):
-                            bus[i] = value
-                for obs in observers:
-                    obs.observe(k, bus_k, out, applied)
-                if stop["signal"] is not None:
-                    raise Interrupted(f"interrupted by signal {stop['signal']} after {k + 1} of {n_steps} steps")
-                if progress is not None and (k + 1) % progress_every == 0:
-                    progress(k + 1)
+                    applied = []
+                    if jacobi:
+                        for slave, gather, o0, o1 in stepping:
+                            values = gather(bus)
+                            slave.set_inputs(values)
+                            applied.append(values)
+                            bus[o0:o1] = slave.get_outputs()
+                        bus_k = bus[:]
+                        for slave, _, _, _ in stepping:
+                            slave.do_step(t, h)
+                        for slave, _, o0, o1 in stepping:
+                            bus[o0:o1] = slave.get_outputs()
+                    else:
+                        for slave, gather, o0, o1 in stepping:
+                            values = gather(bus)
+                            slave.set_inputs(values)
+                            applied.append(values)
+                            slave.do_step(t, h)
+                            bus[o0:o1] = slave.get_outputs()
+                    for obs in observers:
+                        obs.observe(k, bus_k, out, applied)
+                    if stop["signal"] is not None:
+                        raise Interrupted(f"interrupted by signal {stop['signal']} after {k + 1} of {n_steps} steps")
+                if progress is not None:
+                    progress(k1)
             k = n_steps
         except Interrupted as exc:
             exc.steps_done = k + 1  # type: ignore[attr-defined]
@@ -251,6 +260,4 @@ class Master:
         except SlaveError as exc:
             exc.steps_done = k  # type: ignore[attr-defined]
             raise
-        if progress is not None:
-            progress(n_steps)
         return k

@@ -112,7 +112,7 @@ class Recorder:
 
     def observe(self, k: int, bus_k: list[float], control, applied: list[list[float]]) -> None:
         self._rows.append(bus_k)
-        self._applied.append(applied[0] + applied[1] if len(applied) == 2 else sum(applied, []))
+        self._applied.append(applied[0] + applied[1] if len(applied) == 2 else sum(applied, ()))
         if len(self._rows) == CHUNK:
             self.flush()
 

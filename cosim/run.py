@@ -26,8 +26,8 @@ from controller.base import Controller, ControlOutput, Measurement
 from . import reference as refs
 from .master import Interrupted, Master
 from .recorder import Recorder
-from .scenario import Scenario
-from .slaves import FMUSlave, Slave, SlaveError
+from .scenario import Scenario, ScenarioError
+from .slaves import DirectFMUSlave, FMUSlave, Slave, SlaveError
 
 BENCH_OUTPUTS = ("y", "v", "a", "p_P", "p_N", "p_P_load", "p_N_load", "F_ext", "u_eff")
 
@@ -78,21 +78,32 @@ def make_controller(scenario: Scenario) -> Controller:
     from controller.factory import make_controller as factory
 
     cfg = scenario.controller.model_dump(exclude_none=True)
-    return factory(cfg, scenario.sensing.model_dump(), Ts=scenario.step, seed=scenario.seed)
+    if not cfg.get("params"):
+        cfg.pop("params", None)
+    try:
+        return factory(cfg, scenario.sensing.model_dump(), Ts=scenario.step, seed=scenario.seed)
+    except (ValueError, TypeError, ImportError, AttributeError) as exc:
+        raise ScenarioError(f"{scenario.name}: controller: {exc}") from None
 
 
-def default_slaves(scenario: Scenario, fmu_dir: Path | None = None) -> tuple[Slave, Slave | None]:
-    """The bench FMU and (unless the load is ``none``) the load-PID FMU, built if needed."""
+def default_slaves(
+    scenario: Scenario, fmu_dir: Path | None = None, slave_class: type[FMUSlave] = DirectFMUSlave
+) -> tuple[Slave, Slave | None]:
+    """The bench FMU and (unless the load is ``none``) the load-PID FMU, built if needed.
+
+    ``slave_class`` is :class:`DirectFMUSlave` (the fast path) or :class:`FMUSlave` (plain FMPy,
+    the baseline of the benchmark); both give bit-identical results.
+    """
     from fmu_plant.build import build_all
 
     paths = build_all() if fmu_dir is None else {
         "ElectropneumaticBench": fmu_dir / "ElectropneumaticBench.fmu",
         "LoadForcePID": fmu_dir / "LoadForcePID.fmu",
     }
-    bench = FMUSlave(paths["ElectropneumaticBench"], "bench", inputs=("u", "u_load"), outputs=BENCH_OUTPUTS)
+    bench = slave_class(paths["ElectropneumaticBench"], "bench", inputs=("u", "u_load"), outputs=BENCH_OUTPUTS)
     pid = None
     if scenario.load.kind != "none":
-        pid = FMUSlave(paths["LoadForcePID"], "load_pid", inputs=("F_ref", "F_meas"), outputs=("u_load",))
+        pid = slave_class(paths["LoadForcePID"], "load_pid", inputs=("F_ref", "F_meas"), outputs=("u_load",))
     return bench, pid
 
 

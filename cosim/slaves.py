@@ -227,3 +227,50 @@ class PythonSlave:
 
     def terminate(self) -> None:
         """Nothing to free."""
+
+
+class DirectFMUSlave(FMUSlave):
+    """The same FMU as :class:`FMUSlave`, with the per-step calls made straight into its binary.
+
+    Setup, parameters and teardown go through FMPy; ``set_inputs``, ``do_step`` and
+    ``get_outputs`` call ``fmi2SetReal``, ``fmi2DoStep`` and ``fmi2GetReal`` through ctypes on
+    buffers allocated once, without FMPy's per-call array building and wrappers. The binary and
+    the values passed are the same, so results are bit-identical to :class:`FMUSlave`'s.
+    """
+
+    def setup(self, start_time: float, parameters: Mapping[str, float]) -> None:
+        from ctypes import c_double, c_int, c_size_t, c_uint, c_void_p
+
+        super().setup(start_time, parameters)
+        dll = self._fmu.dll
+        # Fresh function objects: FMPy's own carry argtypes and Python wrappers.
+        self._c_set = dll._FuncPtr(("fmi2SetReal", dll))
+        self._c_get = dll._FuncPtr(("fmi2GetReal", dll))
+        self._c_step = dll._FuncPtr(("fmi2DoStep", dll))
+        self._c_step.argtypes = (c_void_p, c_double, c_double, c_int)
+        self._component = c_void_p(self._fmu.component)
+        n_in, n_out = len(self._in_vr), len(self._out_vr)
+        self._in_vrs = (c_uint * n_in)(*self._in_vr)
+        self._in_vals = (c_double * n_in)()
+        self._out_vrs = (c_uint * n_out)(*self._out_vr)
+        self._out_vals = (c_double * n_out)()
+        self._n_in, self._n_out = c_size_t(n_in), c_size_t(n_out)
+
+    def set_inputs(self, values: Sequence[float]) -> None:
+        buf = self._in_vals
+        for i, value in enumerate(values):
+            buf[i] = value
+        if self._c_set(self._component, self._in_vrs, self._n_in, buf) > 1:  # > fmi2Warning
+            raise SlaveError(f"{self.name}: fmi2SetReal refused {list(values)}{self._last_message()}")
+
+    def do_step(self, t: float, h: float) -> None:
+        if self._c_step(self._component, t, h, 1) > 1:
+            raise SlaveError(f"{self.name}: step at t = {t:.9g} s failed{self._last_message()}")
+
+    def get_outputs(self) -> list[float]:
+        if self._c_get(self._component, self._out_vrs, self._n_out, self._out_vals) > 1:
+            raise SlaveError(f"{self.name}: fmi2GetReal failed{self._last_message()}")
+        return self._out_vals[:]
+
+    def _last_message(self) -> str:
+        return f" ({self.messages[-1]})" if self.messages else ""

@@ -1,0 +1,25 @@
+"""``fmu_plant``: the electropneumatic bench and its load PID as FMI 2.0 Co-Simulation FMUs.
+
+Public API
+----------
+``build_all(out_dir="build/fmus", force=False) -> dict[str, Path]``
+    generate, compile and zip ``ElectropneumaticBench.fmu`` and ``LoadForcePID.fmu`` (cached by
+    a content hash; :class:`BuildError` with a one-line message when no C compiler is found).
+``bench()``, ``load_pid()``
+    the :class:`~fmu_plant.model.ModelDefinition` of each FMU (variable table and CasADi
+    functions ``rhs``, ``outputs``, ``initial``, ``h_lim``, ``in_domain``, ``rk4_substep``).
+``linearize(overrides, x_op, u_op) -> (A, B, C, D)``
+    the bench's Jacobians at an operating point (state order in :mod:`fmu_plant.linearize`).
+``physics``
+    the one source of the bench's equations and parameters (SPEC 2).
+
+Command line: ``python -m fmu_plant build [--out DIR] [--force]``.
+"""
+
+from . import physics
+from .bench_model import bench
+from .build import BuildError, build_all
+from .linearize import linearize
+from .pid_model import load_pid
+
+__all__ = ["BuildError", "bench", "build_all", "linearize", "load_pid", "physics"]

@@ -1,0 +1,194 @@
+"""Build the two FMI 2.0 Co-Simulation FMUs: generate, compile, zip (SPEC 3).
+
+``build_all(out_dir="build/fmus", force=False)`` writes ``ElectropneumaticBench.fmu`` and
+``LoadForcePID.fmu`` and returns their paths by model identifier. For each model:
+
+1. :func:`fmu_plant.codegen.generate` writes the equations' C, ``model_config.h`` and
+   ``modelDescription.xml`` into ``<out_dir>/<id>/``;
+2. the equations (CasADi's C, which has unused-parameter warnings) compile in their own
+   translation unit; the hand-written wrapper compiles with ``-Wall -Wextra -Wpedantic -Werror``;
+   both with ``-O2 -fPIC -ffp-contract=off`` (no fused multiply-add: results reproducible);
+3. the FMU is zipped reproducibly (sorted entries, fixed timestamps) with
+   ``modelDescription.xml``, ``binaries/linux64/<id>.so``, ``sources/`` (every C file and header,
+   so that FMPy's ``compile`` rebuilds it) and ``documentation/index.html``.
+
+The build is cached: a content hash of everything an FMU depends on (physics, model modules,
+wrapper, codegen, docs, this file, CasADi's version, the compiler's version and flags) is stored
+beside the FMU; when it matches, the FMU is reused. ``CC`` selects the compiler (default ``cc``,
+then ``gcc``, then ``clang``).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import fcntl
+import hashlib
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import zipfile
+from collections.abc import Callable
+from pathlib import Path
+
+import casadi as ca
+import fmpy
+
+from . import codegen, docs
+from .bench_model import bench
+from .model import ModelDefinition
+from .pid_model import load_pid
+
+PACKAGE_DIR = Path(__file__).parent
+FMI_HEADERS = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
+FMI_HEADER_DIR = Path(fmpy.__file__).parent / "c-code"
+COMMON_FLAGS = ("-O2", "-fPIC", "-ffp-contract=off", "-fvisibility=hidden", "-DCASADI_SYMBOL_EXPORT=")
+WRAPPER_FLAGS = ("-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Werror")
+#: The zip entries' timestamp (the earliest a zip can hold): same sources, same bytes.
+ZIP_DATE = (1980, 1, 1, 0, 0, 0)
+PLATFORM = "linux64"
+
+#: The models of the project's FMUs: identifier -> (factory, model module source).
+MODELS: dict[str, tuple[Callable[[], ModelDefinition], Path]] = {
+    "ElectropneumaticBench": (bench, PACKAGE_DIR / "bench_model.py"),
+    "LoadForcePID": (load_pid, PACKAGE_DIR / "pid_model.py"),
+}
+
+
+class BuildError(RuntimeError):
+    """The FMU build failed (no compiler, a compile error); the message is one line."""
+
+
+def find_compiler() -> str:
+    """The C compiler: ``$CC`` if set, else the first of ``cc``, ``gcc``, ``clang`` on ``PATH``."""
+    cc = os.environ.get("CC")
+    if cc:
+        if shutil.which(cc.split()[0]) is None:
+            raise BuildError(f"the C compiler CC={cc!r} was not found; install one or unset CC")
+        return cc
+    for name in ("cc", "gcc", "clang"):
+        if shutil.which(name):
+            return name
+    raise BuildError(
+        "no C compiler found (tried $CC, cc, gcc, clang): install gcc (apt-get install gcc) or set CC"
+    )
+
+
+def compiler_version(cc: str) -> str:
+    out = subprocess.run([*cc.split(), "--version"], capture_output=True, text=True, check=False)
+    return out.stdout.splitlines()[0] if out.stdout else cc
+
+
+def _run(cmd: list[str], what: str) -> None:
+    result = subprocess.run(cmd, capture_output=True, text=True, check=False)
+    if result.returncode != 0:
+        detail = (result.stderr or result.stdout).strip().splitlines()
+        first = next((line for line in detail if "error" in line), detail[0] if detail else "")
+        raise BuildError(f"compiling {what} failed: {first} (command: {' '.join(cmd)})")
+
+
+def content_hash(model_id: str, cc: str) -> str:
+    """SHA-256 of everything the FMU ``model_id`` depends on."""
+    h = hashlib.sha256()
+    files = [
+        PACKAGE_DIR / "physics.py", PACKAGE_DIR / "model.py", MODELS[model_id][1], codegen.WRAPPER_SOURCE,
+        PACKAGE_DIR / "codegen.py", PACKAGE_DIR / "docs.py", Path(__file__),
+        *(FMI_HEADER_DIR / n for n in FMI_HEADERS),
+    ]
+    for f in files:
+        h.update(f.name.encode() + b"\0" + f.read_bytes() + b"\0")
+    for extra in (ca.__version__, compiler_version(cc), " ".join(COMMON_FLAGS + WRAPPER_FLAGS), sys.platform):
+        h.update(extra.encode() + b"\0")
+    return h.hexdigest()
+
+
+def compile_binary(cc: str, sources: Path, target: Path, model_id: str) -> None:
+    """Compile ``sources/`` into the shared library ``target``."""
+    obj_dir = sources.parent / "obj"
+    obj_dir.mkdir(exist_ok=True)
+    eq_o, wrap_o = obj_dir / "equations.o", obj_dir / "wrapper.o"
+    cc_cmd = cc.split()
+    _run([*cc_cmd, *COMMON_FLAGS, "-c", str(sources / f"{model_id}_equations.c"), "-o", str(eq_o)],
+         f"the equations of {model_id}")
+    _run([*cc_cmd, *COMMON_FLAGS, *WRAPPER_FLAGS, "-I", str(sources), "-c",
+          str(sources / codegen.WRAPPER_SOURCE.name), "-o", str(wrap_o)], f"the FMI wrapper of {model_id}")
+    target.parent.mkdir(parents=True, exist_ok=True)
+    _run([*cc_cmd, "-shared", "-o", str(target), str(wrap_o), str(eq_o), "-lm"], f"the library of {model_id}")
+    try:
+        ctypes.CDLL(str(target.resolve())).fmi2Instantiate  # noqa: B018 - the check is the lookup
+    except (OSError, AttributeError) as e:
+        raise BuildError(f"the library of {model_id} does not export the FMI 2.0 API: {e}") from e
+
+
+def write_zip(fmu: Path, root: Path) -> None:
+    """Zip the folder ``root`` into ``fmu`` with sorted entries and fixed timestamps."""
+    tmp = fmu.with_name(f".{fmu.name}.{os.getpid()}.tmp")
+    files = sorted(p for p in root.rglob("*") if p.is_file())
+    with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zf:
+        for path in files:
+            info = zipfile.ZipInfo(path.relative_to(root).as_posix(), date_time=ZIP_DATE)
+            info.compress_type = zipfile.ZIP_DEFLATED
+            info.external_attr = 0o644 << 16
+            zf.writestr(info, path.read_bytes())
+    tmp.replace(fmu)
+
+
+def build_fmu(model_id: str, out_dir: Path, force: bool = False) -> Path:
+    """Build (or reuse from the cache) the FMU of ``model_id`` in ``out_dir``.
+
+    Safe when several processes build into the same folder: a lock file serialises them, each
+    build works in a private temporary folder, and the FMU replaces the old one atomically.
+    """
+    cc = find_compiler()
+    fmu = out_dir / f"{model_id}.fmu"
+    stamp = out_dir / f"{model_id}.fmu.sha256"
+    digest = content_hash(model_id, cc)
+
+    def cached() -> bool:
+        return not force and fmu.is_file() and stamp.is_file() and stamp.read_text().strip() == digest
+
+    if cached():
+        return fmu
+    with open(out_dir / f".{model_id}.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if cached():  # another process built it while this one waited
+            return fmu
+        work = Path(tempfile.mkdtemp(prefix=f".{model_id}-", dir=out_dir))
+        try:
+            _build_in(model_id, cc, work, fmu)
+            stamp.write_text(digest + "\n")
+            kept = out_dir / model_id  # the unzipped tree, kept for inspection
+            shutil.rmtree(kept, ignore_errors=True)
+            work.rename(kept)
+        finally:
+            shutil.rmtree(work, ignore_errors=True)
+    return fmu
+
+
+def _build_in(model_id: str, cc: str, work: Path, fmu: Path) -> None:
+    """Generate, compile and zip the FMU of ``model_id`` in the folder ``work``."""
+    root = work / "fmu"
+    sources = root / "sources"
+    model = MODELS[model_id][0]()
+    codegen.generate(model, sources)
+    shutil.copy(codegen.WRAPPER_SOURCE, sources / codegen.WRAPPER_SOURCE.name)
+    for name in FMI_HEADERS:
+        shutil.copy(FMI_HEADER_DIR / name, sources / name)
+    compile_binary(cc, sources, root / "binaries" / PLATFORM / f"{model_id}.so", model_id)
+    (root / "documentation").mkdir()
+    (root / "documentation" / "index.html").write_text(docs.documentation_html(model))
+    shutil.rmtree(sources.parent / "obj", ignore_errors=True)
+    write_zip(fmu, root)
+
+
+def build_all(out_dir: str | Path = "build/fmus", force: bool = False) -> dict[str, Path]:
+    """Build ``ElectropneumaticBench.fmu`` and ``LoadForcePID.fmu`` into ``out_dir``.
+
+    Returns ``{model_identifier: path}``. Reuses an FMU whose content hash is unchanged unless
+    ``force``. Raises :class:`BuildError` (one-line message) when no C compiler is found or a
+    compilation fails.
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    return {model_id: build_fmu(model_id, out, force) for model_id in MODELS}

@@ -1,0 +1,831 @@
+/* Generic FMI 2.0 Co-Simulation wrapper around CasADi-generated model functions.
+ *
+ * Hand-written and shared by every FMU of fmu_plant. Everything model-specific comes from the
+ * generated "model_config.h": sizes N_X, N_U, N_P, N_Y, the value-reference tables, the start
+ * values and the CasADi functions
+ *
+ *   FN_RK4_SUBSTEP(x, u, p, dt) -> x_next     one classical RK4 step, inputs held
+ *   FN_OUTPUTS(x, u, p)         -> y          outputs, then calculated locals
+ *   FN_INITIAL(p, u)            -> x0         state at the end of initialisation
+ *   FN_H_LIM(p)                 -> h_lim      internal step limit
+ *   FN_IN_DOMAIN(x, p)          -> ok         1 inside the operating domain
+ *
+ * called through CasADi's core API fname(arg, res, iw, w, mem) with per-instance work arrays.
+ *
+ * fmi2DoStep splits the communication step h into n = ceil(h/h_lim) equal RK4 substeps. There is
+ * no global mutable state: each instance owns its values and work arrays.
+ */
+#include <math.h>
+#include <stdarg.h>
+#include <stdint.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "fmi2Functions.h"
+
+typedef enum { KIND_INPUT, KIND_PARAMETER, KIND_CALCULATED, KIND_CONSTANT } VariableKind;
+
+typedef struct {
+    VariableKind kind;
+    int index;
+    const char *name;
+} VariableInfo;
+
+#include "model_config.h"
+
+#define STRINGIFY_(x) #x
+#define STRINGIFY(x) STRINGIFY_(x)
+#define N_FUNCTIONS 5
+#define SNAPSHOT_MAGIC "FMUPLNT"
+#define SNAPSHOT_VERSION 1u
+/* Tolerance on h/h_lim before rounding up, so that h = 4*h_lim is 4 substeps, not 5. */
+#define SUBSTEP_ROUNDING 1e-12
+#define MAX_SUBSTEPS 100000000.0
+
+typedef enum {
+    STATE_INSTANTIATED = 1 << 0,
+    STATE_INITIALIZATION = 1 << 1,
+    STATE_STEP_COMPLETE = 1 << 2,
+    STATE_TERMINATED = 1 << 3,
+    STATE_ERROR = 1 << 4
+} ModelState;
+
+#define ANY_STATE (STATE_INSTANTIATED | STATE_INITIALIZATION | STATE_STEP_COMPLETE | STATE_TERMINATED | STATE_ERROR)
+
+/* The part of an instance that an FMU state saves and restores, and serialization writes. */
+typedef struct {
+    char magic[8];
+    uint32_t version;
+    uint32_t size;
+    char guid[48];
+    int32_t n_x, n_u, n_p;
+    int32_t model_state;
+    double time;
+    double x[N_X];
+    double u[N_U];
+    double p[N_P];
+} Snapshot;
+
+typedef struct {
+    char *instance_name;
+    fmi2CallbackFunctions callbacks;
+    fmi2Boolean logging_on;
+    Snapshot s;              /* time, model state, state vector, inputs, parameters */
+    double x_next[N_X];
+    double y[N_Y];
+    int y_valid;             /* y holds outputs(x, u, p) of the current values */
+    int domain_warned;       /* the operating-domain warning is given once per instance */
+    const casadi_real **arg; /* CasADi work arrays, sized by the largest fname_work() */
+    casadi_real **res;
+    casadi_int *iw;
+    casadi_real *w;
+} Instance;
+
+/* ------------------------------------------------------------------------------------------ */
+/* Logging and memory                                                                          */
+/* ------------------------------------------------------------------------------------------ */
+
+static void log_message(const Instance *m, fmi2Status status, const char *category, const char *fmt, ...) {
+    char text[1024];
+    char escaped[2048];
+    size_t i, j = 0;
+    va_list args;
+    if (!m->callbacks.logger) return;
+    if (status == fmi2OK && !m->logging_on) return;
+    va_start(args, fmt);
+    vsnprintf(text, sizeof(text), fmt, args);
+    va_end(args);
+    /* The logger treats the message as a format string: double every '%'. */
+    for (i = 0; text[i] != '\0' && j + 2 < sizeof(escaped); i++) {
+        escaped[j++] = text[i];
+        if (text[i] == '%') escaped[j++] = '%';
+    }
+    escaped[j] = '\0';
+    m->callbacks.logger(m->callbacks.componentEnvironment, m->instance_name, status, category, escaped);
+}
+
+#define LOG_ERROR(m, ...) log_message((m), fmi2Error, "logStatusError", __VA_ARGS__)
+#define LOG_WARNING(m, ...) log_message((m), fmi2Warning, "logStatusWarning", __VA_ARGS__)
+#define LOG_EVENT(m, ...) log_message((m), fmi2OK, "logEvents", __VA_ARGS__)
+
+static void *allocate(const fmi2CallbackFunctions *cb, size_t n, size_t size) {
+    if (n == 0) n = 1;
+    return cb->allocateMemory ? cb->allocateMemory(n, size) : calloc(n, size);
+}
+
+static void release(const fmi2CallbackFunctions *cb, void *ptr) {
+    if (!ptr) return;
+    if (cb->freeMemory) cb->freeMemory(ptr);
+    else free(ptr);
+}
+
+static const char *state_name(int state) {
+    switch (state) {
+    case STATE_INSTANTIATED: return "instantiated";
+    case STATE_INITIALIZATION: return "initialization mode";
+    case STATE_STEP_COMPLETE: return "step complete";
+    case STATE_TERMINATED: return "terminated";
+    case STATE_ERROR: return "error";
+    default: return "unknown";
+    }
+}
+
+/* Refuse a call in a state where FMI 2.0 does not allow it. */
+static int allowed(Instance *m, const char *function, int states) {
+    if (!m) return 0;
+    if (m->s.model_state & states) return 1;
+    LOG_ERROR(m, "%s must not be called in state %s.", function, state_name(m->s.model_state));
+    return 0;
+}
+
+#define ENTER(function, states)                            \
+    Instance *m = (Instance *)c;                           \
+    if (!allowed(m, function, states)) return fmi2Error
+
+/* ------------------------------------------------------------------------------------------ */
+/* Calling the CasADi functions                                                                 */
+/* ------------------------------------------------------------------------------------------ */
+
+static int call_rk4(Instance *m, const double *x, double dt, double *x_next) {
+    m->arg[0] = x; m->arg[1] = m->s.u; m->arg[2] = m->s.p; m->arg[3] = &dt;
+    m->res[0] = x_next;
+    return FN_RK4_SUBSTEP(m->arg, m->res, m->iw, m->w, 0);
+}
+
+static int call_initial(Instance *m, double *x0) {
+    m->arg[0] = m->s.p; m->arg[1] = m->s.u;
+    m->res[0] = x0;
+    return FN_INITIAL(m->arg, m->res, m->iw, m->w, 0);
+}
+
+static int call_outputs(Instance *m, const double *x, double *y) {
+    m->arg[0] = x; m->arg[1] = m->s.u; m->arg[2] = m->s.p;
+    m->res[0] = y;
+    return FN_OUTPUTS(m->arg, m->res, m->iw, m->w, 0);
+}
+
+static double step_limit(Instance *m) {
+    double h = NAN;
+    m->arg[0] = m->s.p;
+    m->res[0] = &h;
+    if (FN_H_LIM(m->arg, m->res, m->iw, m->w, 0)) return NAN;
+    return h;
+}
+
+static int in_domain(Instance *m) {
+    double ok = 1.0;
+    m->arg[0] = m->s.x; m->arg[1] = m->s.p;
+    m->res[0] = &ok;
+    if (FN_IN_DOMAIN(m->arg, m->res, m->iw, m->w, 0)) return 0;
+    return ok != 0.0;
+}
+
+static int all_finite(const double *v, int n) {
+    int i;
+    for (i = 0; i < n; i++) if (!isfinite(v[i])) return 0;
+    return 1;
+}
+
+static int first_non_finite(const double *v, int n) {
+    int i;
+    for (i = 0; i < n; i++) if (!isfinite(v[i])) return i;
+    return 0;
+}
+
+/* The calculated variables of the current values; before initialisation is complete the state
+ * is the one that fmi2ExitInitializationMode would compute. */
+static fmi2Status update_outputs(Instance *m) {
+    double x0[N_X];
+    const double *x = m->s.x;
+    if (m->y_valid) return fmi2OK;
+    if (m->s.model_state & (STATE_INSTANTIATED | STATE_INITIALIZATION)) {
+        if (call_initial(m, x0)) {
+            LOG_ERROR(m, "The initial state could not be evaluated.");
+            return fmi2Error;
+        }
+        x = x0;
+    }
+    if (call_outputs(m, x, m->y)) {
+        LOG_ERROR(m, "The outputs could not be evaluated.");
+        return fmi2Error;
+    }
+    if (!all_finite(m->y, N_Y)) {
+        int i = first_non_finite(m->y, N_Y), k;
+        const char *name = "?";
+        for (k = 0; k < N_REAL; k++)
+            if (REAL_VARIABLES[k].kind == KIND_CALCULATED && REAL_VARIABLES[k].index == i) name = REAL_VARIABLES[k].name;
+        LOG_ERROR(m, "The calculated variable %s is not finite (%g) at t = %.16g.", name, m->y[i], m->s.time);
+        return fmi2Error;
+    }
+    m->y_valid = 1;
+    return fmi2OK;
+}
+
+static void set_defaults(Instance *m) {
+    memset(&m->s, 0, sizeof(m->s));
+    memcpy(m->s.magic, SNAPSHOT_MAGIC, sizeof(SNAPSHOT_MAGIC));
+    m->s.version = SNAPSHOT_VERSION;
+    m->s.size = (uint32_t)sizeof(Snapshot);
+    strncpy(m->s.guid, MODEL_GUID, sizeof(m->s.guid) - 1);
+    m->s.n_x = N_X; m->s.n_u = N_U; m->s.n_p = N_P;
+    m->s.model_state = STATE_INSTANTIATED;
+    memcpy(m->s.u, U_START, sizeof(U_START));
+    memcpy(m->s.p, P_START, sizeof(P_START));
+    m->y_valid = 0;
+    m->domain_warned = 0;
+}
+
+/* ------------------------------------------------------------------------------------------ */
+/* Inquire platform and version, logging                                                       */
+/* ------------------------------------------------------------------------------------------ */
+
+const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
+
+const char *fmi2GetVersion(void) { return fmi2Version; }
+
+fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t nCategories, const fmi2String categories[]) {
+    size_t i;
+    ENTER("fmi2SetDebugLogging", ANY_STATE);
+    for (i = 0; i < nCategories; i++) {
+        if (!categories[i] || (strcmp(categories[i], "logStatusWarning") && strcmp(categories[i], "logStatusError") &&
+                               strcmp(categories[i], "logEvents"))) {
+            LOG_ERROR(m, "fmi2SetDebugLogging: unknown log category \"%s\".", categories[i] ? categories[i] : "(null)");
+            return fmi2Error;
+        }
+    }
+    m->logging_on = loggingOn;
+    return fmi2OK;
+}
+
+/* ------------------------------------------------------------------------------------------ */
+/* Creation and destruction                                                                    */
+/* ------------------------------------------------------------------------------------------ */
+
+typedef int (*WorkFunction)(casadi_int *, casadi_int *, casadi_int *, casadi_int *);
+
+fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
+                              fmi2String fmuResourceLocation, const fmi2CallbackFunctions *functions,
+                              fmi2Boolean visible, fmi2Boolean loggingOn) {
+    static const WorkFunction work[N_FUNCTIONS] = {FN_RK4_SUBSTEP_WORK, FN_OUTPUTS_WORK, FN_INITIAL_WORK,
+                                                   FN_H_LIM_WORK, FN_IN_DOMAIN_WORK};
+    casadi_int n_arg = 0, n_res = 0, n_iw = 0, n_w = 0;
+    Instance *m;
+    size_t len;
+    int i;
+    (void)fmuResourceLocation;
+    (void)visible;
+    if (!functions || !functions->logger) return NULL;
+    if (!instanceName || !instanceName[0]) {
+        functions->logger(functions->componentEnvironment, "?", fmi2Error, "logStatusError",
+                          "fmi2Instantiate: instanceName must be a non-empty string.");
+        return NULL;
+    }
+    if (fmuType != fmi2CoSimulation) {
+        functions->logger(functions->componentEnvironment, instanceName, fmi2Error, "logStatusError",
+                          "fmi2Instantiate: " STRINGIFY(MODEL_IDENTIFIER) " supports Co-Simulation only.");
+        return NULL;
+    }
+    if (!fmuGUID || strcmp(fmuGUID, MODEL_GUID)) {
+        functions->logger(functions->componentEnvironment, instanceName, fmi2Error, "logStatusError",
+                          "fmi2Instantiate: wrong GUID (expected " MODEL_GUID ").");
+        return NULL;
+    }
+    m = (Instance *)allocate(functions, 1, sizeof(Instance));
+    if (!m) return NULL;
+    memset(m, 0, sizeof(*m));
+    m->callbacks = *functions;
+    m->logging_on = loggingOn;
+    len = strlen(instanceName) + 1;
+    m->instance_name = (char *)allocate(functions, len, 1);
+    if (m->instance_name) memcpy(m->instance_name, instanceName, len);
+    for (i = 0; i < N_FUNCTIONS; i++) {
+        casadi_int a = 0, r = 0, iw = 0, w = 0;
+        work[i](&a, &r, &iw, &w);
+        if (a > n_arg) n_arg = a;
+        if (r > n_res) n_res = r;
+        if (iw > n_iw) n_iw = iw;
+        if (w > n_w) n_w = w;
+    }
+    m->arg = (const casadi_real **)allocate(functions, (size_t)n_arg, sizeof(casadi_real *));
+    m->res = (casadi_real **)allocate(functions, (size_t)n_res, sizeof(casadi_real *));
+    m->iw = (casadi_int *)allocate(functions, (size_t)n_iw, sizeof(casadi_int));
+    m->w = (casadi_real *)allocate(functions, (size_t)n_w, sizeof(casadi_real));
+    if (!m->instance_name || !m->arg || !m->res || !m->iw || !m->w) {
+        functions->logger(functions->componentEnvironment, instanceName, fmi2Error, "logStatusError",
+                          "fmi2Instantiate: out of memory.");
+        fmi2FreeInstance(m);
+        return NULL;
+    }
+    set_defaults(m);
+    return m;
+}
+
+void fmi2FreeInstance(fmi2Component c) {
+    Instance *m = (Instance *)c;
+    fmi2CallbackFunctions cb;
+    if (!m) return;
+    cb = m->callbacks;
+    release(&cb, (void *)m->arg);
+    release(&cb, m->res);
+    release(&cb, m->iw);
+    release(&cb, m->w);
+    release(&cb, m->instance_name);
+    release(&cb, m);
+}
+
+/* ------------------------------------------------------------------------------------------ */
+/* Initialisation, termination, reset                                                          */
+/* ------------------------------------------------------------------------------------------ */
+
+fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined, fmi2Real tolerance,
+                               fmi2Real startTime, fmi2Boolean stopTimeDefined, fmi2Real stopTime) {
+    ENTER("fmi2SetupExperiment", STATE_INSTANTIATED);
+    (void)toleranceDefined;
+    (void)tolerance;
+    (void)stopTimeDefined;
+    (void)stopTime;
+    if (!isfinite(startTime)) {
+        LOG_ERROR(m, "fmi2SetupExperiment: startTime is not finite.");
+        return fmi2Error;
+    }
+    m->s.time = startTime;
+    return fmi2OK;
+}
+
+fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
+    ENTER("fmi2EnterInitializationMode", STATE_INSTANTIATED);
+    m->s.model_state = STATE_INITIALIZATION;
+    m->y_valid = 0;
+    return fmi2OK;
+}
+
+fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
+    double h_lim;
+    ENTER("fmi2ExitInitializationMode", STATE_INITIALIZATION);
+    h_lim = step_limit(m);
+    if (!(h_lim > 0.0) || !isfinite(h_lim)) {
+        LOG_ERROR(m, "The internal step limit h_lim = %g is not a positive number: check h_max and the parameters.",
+                  h_lim);
+        return fmi2Error;
+    }
+    if (call_initial(m, m->s.x) || !all_finite(m->s.x, N_X)) {
+        LOG_ERROR(m, "The initial state %s is not finite.", STATE_NAMES[first_non_finite(m->s.x, N_X)]);
+        return fmi2Error;
+    }
+    m->s.model_state = STATE_STEP_COMPLETE;
+    m->y_valid = 0;
+    LOG_EVENT(m, "Initialised at t = %.16g, h_lim = %g s.", m->s.time, h_lim);
+    return fmi2OK;
+}
+
+fmi2Status fmi2Terminate(fmi2Component c) {
+    ENTER("fmi2Terminate", STATE_STEP_COMPLETE | STATE_ERROR);
+    m->s.model_state = STATE_TERMINATED;
+    return fmi2OK;
+}
+
+fmi2Status fmi2Reset(fmi2Component c) {
+    ENTER("fmi2Reset", ANY_STATE);
+    set_defaults(m);
+    LOG_EVENT(m, "Reset to the instantiated state with default values.");
+    return fmi2OK;
+}
+
+/* ------------------------------------------------------------------------------------------ */
+/* Getting and setting variable values                                                         */
+/* ------------------------------------------------------------------------------------------ */
+
+#define GETTABLE (STATE_INITIALIZATION | STATE_STEP_COMPLETE | STATE_TERMINATED | STATE_ERROR | STATE_INSTANTIATED)
+
+fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Real value[]) {
+    size_t i;
+    ENTER("fmi2GetReal", GETTABLE);
+    if (nvr > 0 && (!vr || !value)) return fmi2Error;
+    for (i = 0; i < nvr; i++) {
+        const VariableInfo *v;
+        if (vr[i] >= N_REAL) {
+            LOG_ERROR(m, "fmi2GetReal: unknown Real value reference %u.", (unsigned)vr[i]);
+            return fmi2Error;
+        }
+        v = &REAL_VARIABLES[vr[i]];
+        switch (v->kind) {
+        case KIND_INPUT: value[i] = m->s.u[v->index]; break;
+        case KIND_PARAMETER: value[i] = m->s.p[v->index]; break;
+        case KIND_CALCULATED:
+            if (update_outputs(m) != fmi2OK) return fmi2Error;
+            value[i] = m->y[v->index];
+            break;
+        case KIND_CONSTANT:
+#ifndef NO_CONSTANTS
+            value[i] = CONSTANTS[v->index];
+#endif
+            break;
+        }
+    }
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Integer value[]) {
+    size_t i;
+    ENTER("fmi2GetInteger", GETTABLE);
+    for (i = 0; i < nvr; i++) {
+#ifdef NO_INTEGER_VARIABLES
+        (void)value;
+        LOG_ERROR(m, "fmi2GetInteger: unknown Integer value reference %u.", (unsigned)vr[i]);
+        return fmi2Error;
+#else
+        if (vr[i] >= N_INTEGER) {
+            LOG_ERROR(m, "fmi2GetInteger: unknown Integer value reference %u.", (unsigned)vr[i]);
+            return fmi2Error;
+        }
+        value[i] = (fmi2Integer)m->s.p[INTEGER_VARIABLES[vr[i]].index];
+#endif
+    }
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Boolean value[]) {
+    ENTER("fmi2GetBoolean", GETTABLE);
+    (void)vr;
+    (void)value;
+    if (nvr == 0) return fmi2OK;
+    LOG_ERROR(m, "fmi2GetBoolean: " STRINGIFY(MODEL_IDENTIFIER) " has no Boolean variables.");
+    return fmi2Error;
+}
+
+fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2String value[]) {
+    ENTER("fmi2GetString", GETTABLE);
+    (void)vr;
+    (void)value;
+    if (nvr == 0) return fmi2OK;
+    LOG_ERROR(m, "fmi2GetString: " STRINGIFY(MODEL_IDENTIFIER) " has no String variables.");
+    return fmi2Error;
+}
+
+/* Check that variable v may take value now; log why not. */
+static int settable(Instance *m, const char *function, const VariableInfo *v, double value) {
+    if (v->kind == KIND_CALCULATED || v->kind == KIND_CONSTANT) {
+        LOG_ERROR(m, "%s: %s is %s and cannot be set.", function, v->name,
+                  v->kind == KIND_CONSTANT ? "a constant of the build" : "calculated");
+        return 0;
+    }
+    if (v->kind == KIND_PARAMETER && !(m->s.model_state & (STATE_INSTANTIATED | STATE_INITIALIZATION))) {
+        LOG_ERROR(m, "%s: %s is a fixed parameter and cannot be set after initialisation.", function, v->name);
+        return 0;
+    }
+    if (!isfinite(value)) {
+        LOG_ERROR(m, "%s: refused the non-finite value %g for %s.", function, value, v->name);
+        return 0;
+    }
+    return 1;
+}
+
+#define SETTABLE (STATE_INSTANTIATED | STATE_INITIALIZATION | STATE_STEP_COMPLETE)
+
+fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Real value[]) {
+    size_t i;
+    ENTER("fmi2SetReal", SETTABLE);
+    if (nvr > 0 && (!vr || !value)) return fmi2Error;
+    for (i = 0; i < nvr; i++) { /* check all before changing any */
+        if (vr[i] >= N_REAL) {
+            LOG_ERROR(m, "fmi2SetReal: unknown Real value reference %u.", (unsigned)vr[i]);
+            return fmi2Error;
+        }
+        if (!settable(m, "fmi2SetReal", &REAL_VARIABLES[vr[i]], value[i])) return fmi2Error;
+    }
+    for (i = 0; i < nvr; i++) {
+        const VariableInfo *v = &REAL_VARIABLES[vr[i]];
+        if (v->kind == KIND_INPUT) m->s.u[v->index] = value[i];
+        else m->s.p[v->index] = value[i];
+    }
+    if (nvr > 0) m->y_valid = 0;
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Integer value[]) {
+    size_t i;
+    ENTER("fmi2SetInteger", SETTABLE);
+    for (i = 0; i < nvr; i++) {
+#ifdef NO_INTEGER_VARIABLES
+        (void)value;
+        LOG_ERROR(m, "fmi2SetInteger: unknown Integer value reference %u.", (unsigned)vr[i]);
+        return fmi2Error;
+#else
+        const VariableInfo *v;
+        if (vr[i] >= N_INTEGER) {
+            LOG_ERROR(m, "fmi2SetInteger: unknown Integer value reference %u.", (unsigned)vr[i]);
+            return fmi2Error;
+        }
+        v = &INTEGER_VARIABLES[vr[i]];
+        if (!settable(m, "fmi2SetInteger", v, (double)value[i])) return fmi2Error;
+        if (value[i] < INTEGER_MIN[vr[i]] || value[i] > INTEGER_MAX[vr[i]]) {
+            LOG_ERROR(m, "fmi2SetInteger: %s = %d is outside its allowed range %d..%d.", v->name, (int)value[i],
+                      INTEGER_MIN[vr[i]], INTEGER_MAX[vr[i]]);
+            return fmi2Error;
+        }
+#endif
+    }
+#ifndef NO_INTEGER_VARIABLES
+    for (i = 0; i < nvr; i++) m->s.p[INTEGER_VARIABLES[vr[i]].index] = (double)value[i];
+    if (nvr > 0) m->y_valid = 0;
+#endif
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Boolean value[]) {
+    ENTER("fmi2SetBoolean", SETTABLE);
+    (void)vr;
+    (void)value;
+    if (nvr == 0) return fmi2OK;
+    LOG_ERROR(m, "fmi2SetBoolean: " STRINGIFY(MODEL_IDENTIFIER) " has no Boolean variables.");
+    return fmi2Error;
+}
+
+fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2String value[]) {
+    ENTER("fmi2SetString", SETTABLE);
+    (void)vr;
+    (void)value;
+    if (nvr == 0) return fmi2OK;
+    LOG_ERROR(m, "fmi2SetString: " STRINGIFY(MODEL_IDENTIFIER) " has no String variables.");
+    return fmi2Error;
+}
+
+/* ------------------------------------------------------------------------------------------ */
+/* FMU state: get, set, serialize                                                              */
+/* ------------------------------------------------------------------------------------------ */
+
+#define STATEFUL (STATE_INSTANTIATED | STATE_INITIALIZATION | STATE_STEP_COMPLETE | STATE_TERMINATED | STATE_ERROR)
+
+fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
+    ENTER("fmi2GetFMUstate", STATEFUL);
+    if (!FMUstate) return fmi2Error;
+    if (!*FMUstate) {
+        *FMUstate = allocate(&m->callbacks, 1, sizeof(Snapshot));
+        if (!*FMUstate) {
+            LOG_ERROR(m, "fmi2GetFMUstate: out of memory.");
+            return fmi2Error;
+        }
+    }
+    memcpy(*FMUstate, &m->s, sizeof(Snapshot));
+    return fmi2OK;
+}
+
+/* Check a snapshot's header before it replaces the instance's values. */
+static int snapshot_ok(Instance *m, const char *function, const Snapshot *s) {
+    if (memcmp(s->magic, SNAPSHOT_MAGIC, sizeof(SNAPSHOT_MAGIC)) || s->version != SNAPSHOT_VERSION ||
+        s->size != sizeof(Snapshot) || s->n_x != N_X || s->n_u != N_U || s->n_p != N_P ||
+        strncmp(s->guid, MODEL_GUID, sizeof(s->guid))) {
+        LOG_ERROR(m, "%s: the FMU state is not one of this FMU (version %u, size %u, expected version %u, size %u).",
+                  function, (unsigned)s->version, (unsigned)s->size, SNAPSHOT_VERSION, (unsigned)sizeof(Snapshot));
+        return 0;
+    }
+    if (s->model_state != STATE_INSTANTIATED && s->model_state != STATE_INITIALIZATION &&
+        s->model_state != STATE_STEP_COMPLETE && s->model_state != STATE_TERMINATED && s->model_state != STATE_ERROR) {
+        LOG_ERROR(m, "%s: the FMU state holds an invalid model state %d.", function, (int)s->model_state);
+        return 0;
+    }
+    return 1;
+}
+
+fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate) {
+    ENTER("fmi2SetFMUstate", STATEFUL);
+    if (!FMUstate || !snapshot_ok(m, "fmi2SetFMUstate", (const Snapshot *)FMUstate)) return fmi2Error;
+    memcpy(&m->s, FMUstate, sizeof(Snapshot));
+    m->y_valid = 0;
+    return fmi2OK;
+}
+
+fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
+    ENTER("fmi2FreeFMUstate", STATEFUL);
+    if (!FMUstate) return fmi2OK;
+    release(&m->callbacks, *FMUstate);
+    *FMUstate = NULL;
+    return fmi2OK;
+}
+
+fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate FMUstate, size_t *size) {
+    ENTER("fmi2SerializedFMUstateSize", STATEFUL);
+    (void)FMUstate;
+    if (!size) return fmi2Error;
+    *size = sizeof(Snapshot);
+    return fmi2OK;
+}
+
+fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate, fmi2Byte serializedState[], size_t size) {
+    ENTER("fmi2SerializeFMUstate", STATEFUL);
+    if (!FMUstate || !serializedState) return fmi2Error;
+    if (size < sizeof(Snapshot)) {
+        LOG_ERROR(m, "fmi2SerializeFMUstate: buffer of %lu bytes, %lu needed.", (unsigned long)size,
+                  (unsigned long)sizeof(Snapshot));
+        return fmi2Error;
+    }
+    memcpy(serializedState, FMUstate, sizeof(Snapshot));
+    return fmi2OK;
+}
+
+fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedState[], size_t size,
+                                   fmi2FMUstate *FMUstate) {
+    Snapshot s;
+    ENTER("fmi2DeSerializeFMUstate", STATEFUL);
+    if (!serializedState || !FMUstate) return fmi2Error;
+    if (size != sizeof(Snapshot)) {
+        LOG_ERROR(m, "fmi2DeSerializeFMUstate: %lu bytes given, a serialized state of this FMU has %lu.",
+                  (unsigned long)size, (unsigned long)sizeof(Snapshot));
+        return fmi2Error;
+    }
+    memcpy(&s, serializedState, sizeof(Snapshot));
+    if (!snapshot_ok(m, "fmi2DeSerializeFMUstate", &s)) return fmi2Error;
+    if (!*FMUstate) {
+        *FMUstate = allocate(&m->callbacks, 1, sizeof(Snapshot));
+        if (!*FMUstate) {
+            LOG_ERROR(m, "fmi2DeSerializeFMUstate: out of memory.");
+            return fmi2Error;
+        }
+    }
+    memcpy(*FMUstate, &s, sizeof(Snapshot));
+    return fmi2OK;
+}
+
+/* ------------------------------------------------------------------------------------------ */
+/* Co-Simulation                                                                               */
+/* ------------------------------------------------------------------------------------------ */
+
+fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2Real communicationStepSize,
+                      fmi2Boolean noSetFMUStatePriorToCurrentPoint) {
+    double h = communicationStepSize, h_lim, dt, ratio;
+    long n, k;
+    double *x_now, *x_new, *swap;
+    double x_work[N_X];
+    ENTER("fmi2DoStep", STATE_STEP_COMPLETE);
+    (void)noSetFMUStatePriorToCurrentPoint;
+    if (!(h > 0.0) || !isfinite(h)) {
+        LOG_ERROR(m, "fmi2DoStep: communicationStepSize = %.16g must be positive and finite.", h);
+        return fmi2Error;
+    }
+    if (!isfinite(currentCommunicationPoint) || fabs(currentCommunicationPoint - m->s.time) > 1e-6 * h) {
+        LOG_ERROR(m, "fmi2DoStep: currentCommunicationPoint = %.16g differs from the FMU's time %.16g by more than 1e-6*h.",
+                  currentCommunicationPoint, m->s.time);
+        return fmi2Error;
+    }
+    h_lim = step_limit(m);
+    ratio = h / h_lim;
+    if (!(h_lim > 0.0) || !isfinite(ratio) || ratio > MAX_SUBSTEPS) {
+        LOG_ERROR(m, "fmi2DoStep: cannot split h = %.16g into substeps of h_lim = %g.", h, h_lim);
+        return fmi2Error;
+    }
+    n = (long)ceil(ratio * (1.0 - SUBSTEP_ROUNDING));
+    if (n < 1) n = 1;
+    dt = h / (double)n;
+    x_now = m->s.x;
+    x_new = m->x_next;
+    for (k = 0; k < n; k++) {
+        if (call_rk4(m, x_now, dt, x_new) || !all_finite(x_new, N_X)) {
+            LOG_ERROR(m, "fmi2DoStep: the state %s became non-finite in substep %ld of %ld from t = %.16g (h = %.16g); "
+                      "the state before the step is kept.", STATE_NAMES[first_non_finite(x_new, N_X)], k + 1, n,
+                      m->s.time, h);
+            m->s.model_state = STATE_ERROR;
+            m->y_valid = 0;
+            return fmi2Error;
+        }
+        /* alternate between the two buffers without touching m->s.x until the step is complete */
+        swap = (x_now == m->s.x) ? x_work : x_now;
+        x_now = x_new;
+        x_new = swap;
+    }
+    if (x_now != m->s.x) memcpy(m->s.x, x_now, sizeof(m->s.x));
+    m->s.time = currentCommunicationPoint + h;
+    m->y_valid = 0;
+    if (!m->domain_warned && !in_domain(m)) {
+        m->domain_warned = 1;
+        LOG_WARNING(m, "The state left the operating domain at t = %.16g (warned once per instance).", m->s.time);
+    }
+    return fmi2OK;
+}
+
+fmi2Status fmi2CancelStep(fmi2Component c) {
+    ENTER("fmi2CancelStep", ANY_STATE);
+    LOG_ERROR(m, "fmi2CancelStep: fmi2DoStep always completes synchronously; nothing to cancel.");
+    return fmi2Error;
+}
+
+fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                                       const fmi2Integer order[], const fmi2Real value[]) {
+    ENTER("fmi2SetRealInputDerivatives", ANY_STATE);
+    (void)vr; (void)nvr; (void)order; (void)value;
+    LOG_ERROR(m, "fmi2SetRealInputDerivatives is not supported (canInterpolateInputs = false).");
+    return fmi2Error;
+}
+
+fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                                        const fmi2Integer order[], fmi2Real value[]) {
+    ENTER("fmi2GetRealOutputDerivatives", ANY_STATE);
+    (void)vr; (void)nvr; (void)order; (void)value;
+    LOG_ERROR(m, "fmi2GetRealOutputDerivatives is not supported (maxOutputDerivativeOrder = 0).");
+    return fmi2Error;
+}
+
+fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference vUnknown_ref[], size_t nUnknown,
+                                        const fmi2ValueReference vKnown_ref[], size_t nKnown,
+                                        const fmi2Real dvKnown[], fmi2Real dvUnknown[]) {
+    ENTER("fmi2GetDirectionalDerivative", ANY_STATE);
+    (void)vUnknown_ref; (void)nUnknown; (void)vKnown_ref; (void)nKnown; (void)dvKnown; (void)dvUnknown;
+    LOG_ERROR(m, "fmi2GetDirectionalDerivative is not supported (providesDirectionalDerivative = false); "
+                 "use fmu_plant.linearize() for the Jacobians.");
+    return fmi2Error;
+}
+
+fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *value) {
+    ENTER("fmi2GetStatus", ANY_STATE);
+    (void)s; (void)value;
+    LOG_ERROR(m, "fmi2GetStatus is not supported: fmi2DoStep never returns fmi2Pending.");
+    return fmi2Error;
+}
+
+fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *value) {
+    ENTER("fmi2GetRealStatus", ANY_STATE);
+    if (s == fmi2LastSuccessfulTime && value) {
+        *value = m->s.time;
+        return fmi2OK;
+    }
+    LOG_ERROR(m, "fmi2GetRealStatus supports fmi2LastSuccessfulTime only.");
+    return fmi2Error;
+}
+
+fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Integer *value) {
+    ENTER("fmi2GetIntegerStatus", ANY_STATE);
+    (void)s; (void)value;
+    LOG_ERROR(m, "fmi2GetIntegerStatus is not supported.");
+    return fmi2Error;
+}
+
+fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boolean *value) {
+    ENTER("fmi2GetBooleanStatus", ANY_STATE);
+    if (s == fmi2Terminated && value) {
+        *value = fmi2False;
+        return fmi2OK;
+    }
+    LOG_ERROR(m, "fmi2GetBooleanStatus supports fmi2Terminated only.");
+    return fmi2Error;
+}
+
+fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2String *value) {
+    ENTER("fmi2GetStringStatus", ANY_STATE);
+    (void)s; (void)value;
+    LOG_ERROR(m, "fmi2GetStringStatus is not supported.");
+    return fmi2Error;
+}
+
+/* ------------------------------------------------------------------------------------------ */
+/* Model Exchange: not provided by these Co-Simulation FMUs                                    */
+/* ------------------------------------------------------------------------------------------ */
+
+#define NOT_MODEL_EXCHANGE(function)                                                              \
+    ENTER(function, ANY_STATE);                                                                   \
+    LOG_ERROR(m, function " belongs to Model Exchange; " STRINGIFY(MODEL_IDENTIFIER) " is a Co-Simulation FMU."); \
+    return fmi2Error
+
+fmi2Status fmi2EnterEventMode(fmi2Component c) { NOT_MODEL_EXCHANGE("fmi2EnterEventMode"); }
+
+fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo *eventInfo) {
+    (void)eventInfo;
+    NOT_MODEL_EXCHANGE("fmi2NewDiscreteStates");
+}
+
+fmi2Status fmi2EnterContinuousTimeMode(fmi2Component c) { NOT_MODEL_EXCHANGE("fmi2EnterContinuousTimeMode"); }
+
+fmi2Status fmi2CompletedIntegratorStep(fmi2Component c, fmi2Boolean noSetFMUStatePriorToCurrentPoint,
+                                       fmi2Boolean *enterEventMode, fmi2Boolean *terminateSimulation) {
+    (void)noSetFMUStatePriorToCurrentPoint; (void)enterEventMode; (void)terminateSimulation;
+    NOT_MODEL_EXCHANGE("fmi2CompletedIntegratorStep");
+}
+
+fmi2Status fmi2SetTime(fmi2Component c, fmi2Real time) {
+    (void)time;
+    NOT_MODEL_EXCHANGE("fmi2SetTime");
+}
+
+fmi2Status fmi2SetContinuousStates(fmi2Component c, const fmi2Real x[], size_t nx) {
+    (void)x; (void)nx;
+    NOT_MODEL_EXCHANGE("fmi2SetContinuousStates");
+}
+
+fmi2Status fmi2GetDerivatives(fmi2Component c, fmi2Real derivatives[], size_t nx) {
+    (void)derivatives; (void)nx;
+    NOT_MODEL_EXCHANGE("fmi2GetDerivatives");
+}
+
+fmi2Status fmi2GetEventIndicators(fmi2Component c, fmi2Real eventIndicators[], size_t ni) {
+    (void)eventIndicators; (void)ni;
+    NOT_MODEL_EXCHANGE("fmi2GetEventIndicators");
+}
+
+fmi2Status fmi2GetContinuousStates(fmi2Component c, fmi2Real x[], size_t nx) {
+    (void)x; (void)nx;
+    NOT_MODEL_EXCHANGE("fmi2GetContinuousStates");
+}
+
+fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component c, fmi2Real x_nominal[], size_t nx) {
+    (void)x_nominal; (void)nx;
+    NOT_MODEL_EXCHANGE("fmi2GetNominalsOfContinuousStates");
+}

@@ -1,0 +1,378 @@
+"""Generate an FMU's build sources from a :class:`~fmu_plant.model.ModelDefinition`.
+
+Three products, all written into a build folder (they are build products, never committed):
+
+1. ``<id>_equations.c`` / ``.h``: the C of the model's CasADi functions, from
+   :class:`casadi.CodeGenerator`, renamed with the model prefix (``<id>_rk4_substep``,
+   ``<id>_outputs``, ``<id>_initial``, ``<id>_h_lim``, ``<id>_in_domain``). The wrapper calls them
+   through CasADi's core API ``fname(arg, res, iw, w, mem)`` with the sizes of ``fname_work()``.
+2. ``model_config.h``: identifier, GUID, sizes ``N_X, N_U, N_P, N_Y``, the value-reference enum,
+   the tables mapping each Real/Integer value reference to ``(kind, index)``, default start
+   values and names for log messages. It is the only model-specific input of the generic wrapper
+   ``fmu_plant/c/fmi2_cs_wrapper.c``.
+3. ``modelDescription.xml``: FMI 2.0 Co-Simulation, with units, log categories, source files and a
+   ModelStructure whose dependencies come from the model's Jacobian sparsity
+   (:meth:`ModelDefinition.output_dependencies`, :meth:`ModelDefinition.initial_dependencies`).
+
+Value references are numbered per type (FMI 2.0): the Real variables in table order from 0, the
+Integer variables (``flow_model``) from 0 too. The GUID is a hash of the model description's
+content, so that a changed model is a different FMU.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from dataclasses import dataclass
+from pathlib import Path
+from xml.sax.saxutils import escape, quoteattr
+
+import casadi as ca
+
+from .model import ModelDefinition, Variable
+
+#: The CasADi functions of a model that the wrapper calls, in this order.
+FUNCTIONS = ("rk4_substep", "outputs", "initial", "h_lim", "in_domain")
+WRAPPER_SOURCE = Path(__file__).parent / "c" / "fmi2_cs_wrapper.c"
+LOG_CATEGORIES = {
+    "logStatusWarning": "warnings: the state left the operating domain",
+    "logStatusError": "errors: refused calls, non-finite values, wrong state",
+    "logEvents": "informational messages: initialisation and reset (only with logging on)",
+}
+#: Unit strings of the variable table -> FMI 2.0 BaseUnit exponents (kg, m, s, A, K, mol, cd, rad).
+BASE_UNITS: dict[str, dict[str, int]] = {
+    "1": {},
+    "V": {"kg": 1, "m": 2, "s": -3, "A": -1},
+    "m": {"m": 1},
+    "m/s": {"m": 1, "s": -1},
+    "m/s2": {"m": 1, "s": -2},
+    "Pa": {"kg": 1, "m": -1, "s": -2},
+    "N": {"kg": 1, "m": 1, "s": -2},
+    "kg": {"kg": 1},
+    "m2": {"m": 2},
+    "m3": {"m": 3},
+    "N.s/m": {"kg": 1, "s": -1},
+    "J/(kg.K)": {"m": 2, "s": -2, "K": -1},
+    "K": {"K": 1},
+    "m3/(s.Pa)": {"kg": -1, "m": 4, "s": 1},
+    "s": {"s": 1},
+    "N/m": {"kg": 1, "s": -2},
+    "N.s/m2": {"kg": 1, "m": -1, "s": -1},
+    "kg/m3": {"kg": 1, "m": -3},
+    "V/N": {"kg": 0, "m": 1, "s": -1, "A": -1},
+    "V/(N.s)": {"m": 1, "s": -2, "A": -1},
+    "V.s/N": {"m": 1, "A": -1},
+    "N.s": {"kg": 1, "m": 1, "s": -1},
+}
+
+
+@dataclass(frozen=True)
+class GeneratedSources:
+    """Paths of the generated files of one model, and its GUID."""
+
+    model_identifier: str
+    guid: str
+    source_dir: Path
+    equations_c: Path
+    equations_h: Path
+    model_config_h: Path
+    model_description: Path
+
+
+# ----------------------------------------------------------------------------------------------
+# Value references
+# ----------------------------------------------------------------------------------------------
+
+
+def value_references(model: ModelDefinition) -> dict[str, int]:
+    """Value reference of each variable: numbered per type, in table order."""
+    counters: dict[str, int] = {}
+    refs: dict[str, int] = {}
+    for v in model.variables:
+        refs[v.name] = counters.get(v.type, 0)
+        counters[v.type] = refs[v.name] + 1
+    return refs
+
+
+def _kind_and_index(model: ModelDefinition, v: Variable) -> tuple[str, int]:
+    """Where the wrapper finds a variable: input ``u``, parameter ``p``, calculated ``y`` or constant."""
+    if v.causality == "input":
+        return "KIND_INPUT", model.inputs.index(v.name)
+    if v.causality == "parameter":
+        return "KIND_PARAMETER", model.parameters.index(v.name)
+    if v.variability == "constant":
+        return "KIND_CONSTANT", [c.name for c in model.constants].index(v.name)
+    return "KIND_CALCULATED", model.calculated.index(v.name)
+
+
+# ----------------------------------------------------------------------------------------------
+# 1. The C of the equations
+# ----------------------------------------------------------------------------------------------
+
+
+def prefixed_function(model: ModelDefinition, name: str) -> ca.Function:
+    """The model's CasADi function ``name`` renamed ``<id>_<name>`` with dense outputs.
+
+    Dense outputs make the generated function write every entry of its result, so the wrapper's
+    arrays map one to one onto the variable table.
+    """
+    fn: ca.Function = getattr(model, name)
+    sym_in = fn.sx_in()
+    sym_out = [ca.densify(o) for o in fn.call(sym_in)]
+    return ca.Function(f"{model.name}_{name}", sym_in, sym_out, fn.name_in(), fn.name_out())
+
+
+def generate_equations(model: ModelDefinition, out_dir: Path) -> tuple[Path, Path]:
+    """Write ``<id>_equations.c`` and ``.h`` with CasADi's code generator."""
+    base = f"{model.name}_equations"
+    cg = ca.CodeGenerator(f"{base}.c", {"with_header": True})
+    for name in FUNCTIONS:
+        cg.add(prefixed_function(model, name))
+    cg.generate(str(out_dir) + "/")
+    return out_dir / f"{base}.c", out_dir / f"{base}.h"
+
+
+# ----------------------------------------------------------------------------------------------
+# 2. model_config.h
+# ----------------------------------------------------------------------------------------------
+
+
+def _c_double(x: float) -> str:
+    return repr(float(x)) if float(x) == float(x) else "NAN"
+
+
+def _c_string(s: str) -> str:
+    return '"' + s.replace("\\", "\\\\").replace('"', '\\"') + '"'
+
+
+def _var_table(model: ModelDefinition, type_: str) -> list[str]:
+    rows = []
+    for v in model.variables:
+        if v.type == type_:
+            kind, index = _kind_and_index(model, v)
+            rows.append(f"    {{{kind}, {index}, {_c_string(v.name)}}},")
+    return rows
+
+
+def model_config_header(model: ModelDefinition, guid: str) -> str:
+    """The text of ``model_config.h`` for ``model``."""
+    refs = value_references(model)
+    n = {
+        "N_X": len(model.states), "N_U": len(model.inputs), "N_P": len(model.parameters),
+        "N_Y": len(model.calculated), "N_CONST": len(model.constants),
+        "N_REAL": sum(v.type == "Real" for v in model.variables),
+        "N_INTEGER": sum(v.type == "Integer" for v in model.variables),
+    }
+    ints = [v for v in model.variables if v.type == "Integer"]
+    fn = {name.upper(): f"{model.name}_{name}" for name in FUNCTIONS}
+    lines = [
+        f"/* Generated by fmu_plant.codegen from the ModelDefinition {model.name}: do not edit. */",
+        "#ifndef MODEL_CONFIG_H",
+        "#define MODEL_CONFIG_H",
+        "",
+        f'#include "{model.name}_equations.h"',
+        "",
+        f"#define MODEL_IDENTIFIER {model.name}",
+        f"#define MODEL_GUID {_c_string(guid)}",
+        *[f"#define {k} {v}" for k, v in n.items()],
+        "",
+        "/* The model's CasADi functions (core API: fname(arg, res, iw, w, mem), fname_work). */",
+        *[f"#define FN_{k} {v}" for k, v in fn.items()],
+        *[f"#define FN_{k}_WORK {v}_work" for k, v in fn.items()],
+        "",
+        "/* Real value references. */",
+        "typedef enum {",
+        *[f"    vr_{v.name} = {refs[v.name]}," for v in model.variables if v.type == "Real"],
+        "} RealValueReference;",
+        "",
+        "/* Integer value references (numbered separately, FMI 2.0 value references are per type). */",
+        "typedef enum {",
+        *([f"    vr_int_{v.name} = {refs[v.name]}," for v in ints] or ["    vr_int_none_ = -1,"]),
+        "} IntegerValueReference;",
+        "",
+        "/* Where each variable lives: kind (input u, parameter p, calculated y, constant) and index. */",
+        "static const VariableInfo REAL_VARIABLES[N_REAL] = {",
+        *_var_table(model, "Real"),
+        "};",
+    ]
+    if ints:
+        lines += [
+            "static const VariableInfo INTEGER_VARIABLES[N_INTEGER] = {",
+            *_var_table(model, "Integer"),
+            "};",
+            "/* Allowed range of each Integer variable (its documented values). */",
+            "static const int INTEGER_MIN[N_INTEGER] = {"
+            + ", ".join(str(min(v.enum or {0: ""})) for v in ints) + "};",
+            "static const int INTEGER_MAX[N_INTEGER] = {"
+            + ", ".join(str(max(v.enum or {0: ""})) for v in ints) + "};",
+        ]
+    else:
+        lines += ["#define NO_INTEGER_VARIABLES 1"]
+    defaults = model.defaults()
+    lines += [
+        "",
+        "/* Default start values. */",
+        "static const double U_START[N_U] = {"
+        + ", ".join(_c_double(model.variable(n).start or 0.0) for n in model.inputs) + "};",
+        "static const double P_START[N_P] = {"
+        + ", ".join(_c_double(defaults[n]) for n in model.parameters) + "};",
+    ]
+    if model.constants:
+        lines.append(
+            "static const double CONSTANTS[N_CONST] = {"
+            + ", ".join(_c_double(c.start) for c in model.constants) + "};"  # type: ignore[arg-type]
+        )
+    else:
+        lines.append("#define NO_CONSTANTS 1")
+    lines += [
+        "static const char *const STATE_NAMES[N_X] = {"
+        + ", ".join(_c_string(s) for s in model.states) + "};",
+        "",
+        "#endif /* MODEL_CONFIG_H */",
+        "",
+    ]
+    return "\n".join(lines)
+
+
+# ----------------------------------------------------------------------------------------------
+# 3. modelDescription.xml
+# ----------------------------------------------------------------------------------------------
+
+
+def _initial(v: Variable) -> str | None:
+    if v.causality == "input":
+        return None
+    if v.causality == "parameter" or v.variability == "constant":
+        return "exact"
+    return "calculated"
+
+
+def _start_text(v: Variable) -> str:
+    if v.type == "Integer":
+        return str(int(v.start))  # type: ignore[arg-type]
+    return repr(float(v.start))  # type: ignore[arg-type]
+
+
+def _description(v: Variable) -> str:
+    if v.enum:
+        meaning = ", ".join(f"{k} = {name}" for k, name in sorted(v.enum.items()))
+        if meaning not in v.description:
+            return f"{v.description} ({meaning})"
+    return v.description
+
+
+def _scalar_variable(v: Variable, ref: int, index: int) -> str:
+    attrs = [
+        f"name={quoteattr(v.name)}", f"valueReference=\"{ref}\"", f"description={quoteattr(_description(v))}",
+        f"causality=\"{v.causality}\"", f"variability=\"{v.variability}\"",
+    ]
+    initial = _initial(v)
+    if initial:
+        attrs.append(f"initial=\"{initial}\"")
+    type_attrs = []
+    if v.type == "Real" and v.unit:
+        type_attrs.append(f"unit={quoteattr(v.unit)}")
+    if v.type == "Integer" and v.enum:
+        type_attrs += [f"min=\"{min(v.enum)}\"", f"max=\"{max(v.enum)}\""]
+    if v.start is not None and initial != "calculated":
+        type_attrs.append(f"start=\"{_start_text(v)}\"")
+    return (
+        f"    <!-- index {index} -->\n"
+        f"    <ScalarVariable {' '.join(attrs)}>\n"
+        f"      <{v.type}{' ' if type_attrs else ''}{' '.join(type_attrs)}/>\n"
+        f"    </ScalarVariable>"
+    )
+
+
+def _unit_definitions(model: ModelDefinition) -> list[str]:
+    units = sorted({v.unit for v in model.variables if v.type == "Real" and v.unit})
+    lines = ["  <UnitDefinitions>"]
+    for unit in units:
+        if unit not in BASE_UNITS:
+            raise ValueError(f"{model.name}: unit {unit!r} has no base-unit definition in codegen.BASE_UNITS")
+        exps = " ".join(f'{k}="{e}"' for k, e in BASE_UNITS[unit].items() if e)
+        lines.append(f"    <Unit name={quoteattr(unit)}><BaseUnit{' ' if exps else ''}{exps}/></Unit>")
+    lines.append("  </UnitDefinitions>")
+    return lines
+
+
+def model_description_xml(model: ModelDefinition, guid: str, source_files: list[str]) -> str:
+    """The text of ``modelDescription.xml`` (FMI 2.0 Co-Simulation) for ``model``."""
+    refs = value_references(model)
+    index = {v.name: i + 1 for i, v in enumerate(model.variables)}  # ModelStructure indices are 1-based
+    out_deps = model.output_dependencies()
+    init_deps = model.initial_dependencies()
+    outputs = [v.name for v in model.variables if v.causality == "output"]
+
+    def deps(names: list[str]) -> str:
+        return " ".join(str(index[n]) for n in sorted(names, key=index.__getitem__))
+
+    lines = [
+        '<?xml version="1.0" encoding="UTF-8"?>',
+        "<fmiModelDescription",
+        '  fmiVersion="2.0"',
+        f"  modelName={quoteattr(model.name)}",
+        f"  guid={quoteattr(guid)}",
+        f"  description={quoteattr(model.description)}",
+        '  generationTool="fmu_plant (CasADi ' + ca.__version__ + ')"',
+        '  variableNamingConvention="flat"',
+        '  numberOfEventIndicators="0">',
+        f'  <CoSimulation modelIdentifier="{model.name}" canHandleVariableCommunicationStepSize="true"'
+        ' canGetAndSetFMUstate="true" canSerializeFMUstate="true"'
+        ' canNotUseMemoryManagementFunctions="false">',
+        "    <SourceFiles>",
+        *[f"      <File name={quoteattr(f)}/>" for f in source_files],
+        "    </SourceFiles>",
+        "  </CoSimulation>",
+        *_unit_definitions(model),
+        "  <LogCategories>",
+        *[f"    <Category name=\"{k}\" description={quoteattr(d)}/>" for k, d in LOG_CATEGORIES.items()],
+        "  </LogCategories>",
+        "  <DefaultExperiment startTime=\"0.0\" stopTime=\"1.0\" stepSize=\"0.0002\"/>",
+        "  <ModelVariables>",
+        *[_scalar_variable(v, refs[v.name], index[v.name]) for v in model.variables],
+        "  </ModelVariables>",
+        "  <ModelStructure>",
+        "    <Outputs>",
+        *[f"      <Unknown index=\"{index[n]}\" dependencies=\"{deps(out_deps[n])}\"/>" for n in outputs],
+        "    </Outputs>",
+        "    <InitialUnknowns>",
+        *[f"      <Unknown index=\"{index[n]}\" dependencies=\"{deps(init_deps[n])}\"/>" for n in outputs],
+        "    </InitialUnknowns>",
+        "  </ModelStructure>",
+        "</fmiModelDescription>",
+        "",
+    ]
+    return "\n".join(lines)
+
+
+def guid_of(text_without_guid: str) -> str:
+    """A GUID-shaped SHA-256 digest of the model description's content."""
+    h = hashlib.sha256(text_without_guid.encode()).hexdigest()
+    return "{" + f"{h[:8]}-{h[8:12]}-{h[12:16]}-{h[16:20]}-{h[20:32]}" + "}"
+
+
+# ----------------------------------------------------------------------------------------------
+# All of it
+# ----------------------------------------------------------------------------------------------
+
+
+def generate(model: ModelDefinition, source_dir: Path) -> GeneratedSources:
+    """Write the equations' C, ``model_config.h`` and ``modelDescription.xml`` of ``model``.
+
+    ``source_dir`` receives the C sources and headers (it becomes the FMU's ``sources/``);
+    ``modelDescription.xml`` is written beside it, into ``source_dir.parent``.
+    """
+    source_dir.mkdir(parents=True, exist_ok=True)
+    eq_c, eq_h = generate_equations(model, source_dir)
+    source_files = [WRAPPER_SOURCE.name, eq_c.name]
+    guid = guid_of(model_description_xml(model, "", source_files) + eq_c.read_text())
+    xml_path = source_dir.parent / "modelDescription.xml"
+    xml_path.write_text(model_description_xml(model, guid, source_files))
+    config = source_dir / "model_config.h"
+    config.write_text(model_config_header(model, guid))
+    return GeneratedSources(model.name, guid, source_dir, eq_c, eq_h, config, xml_path)
+
+
+def escape_html(text: str) -> str:
+    """HTML-escape ``text`` (shared by :mod:`fmu_plant.docs`)."""
+    return escape(text)

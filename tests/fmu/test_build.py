@@ -1,0 +1,160 @@
+"""The FMUs as files: validation, contents, cache, reproducibility, other FMI tools, rebuild."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+from fmpy import read_model_description, simulate_fmu
+from fmpy.validation import validate_fmu
+
+from fmu_plant import build
+from fmu_plant.__main__ import main as cli_main
+
+from .fmi import Instance
+
+pytestmark = pytest.mark.fmu
+SCRIPTS = Path(__file__).parent / "scripts"
+BENCH_OUTPUTS = ("y", "v", "a", "p_P", "p_N", "p_P_load", "p_N_load", "F_ext")
+
+
+@pytest.mark.parametrize("name", ["ElectropneumaticBench", "LoadForcePID"])
+def test_fmpy_validate_reports_no_problem(fmus, name):
+    assert validate_fmu(str(fmus[name])) == []
+
+
+@pytest.mark.parametrize("name", ["ElectropneumaticBench", "LoadForcePID"])
+def test_fmu_contents(fmus, name):
+    with zipfile.ZipFile(fmus[name]) as zf:
+        names = set(zf.namelist())
+        dates = {info.date_time for info in zf.infolist()}
+        html = zf.read("documentation/index.html").decode()
+    md = read_model_description(str(fmus[name]))
+    sources = md.buildConfigurations[0].sourceFileSets[0].sourceFiles
+    assert {"modelDescription.xml", f"binaries/linux64/{name}.so", "documentation/index.html"} <= names
+    assert {f"sources/{f}" for f in sources} <= names
+    assert {"sources/fmi2Functions.h", "sources/model_config.h", f"sources/{name}_equations.h"} <= names
+    assert dates == {build.ZIP_DATE}
+    assert md.coSimulation.canHandleVariableCommunicationStepSize
+    assert md.coSimulation.canGetAndSetFMUstate and md.coSimulation.canSerializeFMUstate
+    assert all(v.unit is not None or v.type == "Integer" for v in md.modelVariables)
+    assert "<table>" in html and "Equations" in html
+
+
+def test_bench_documents_polynomial_and_constants(bench_fmu):
+    from fmu_plant import physics
+
+    md = read_model_description(str(bench_fmu))
+    by_name = {v.name: v for v in md.modelVariables}
+    for c in physics.BUILD_CONSTANTS:
+        v = by_name[c.name]
+        assert (v.causality, v.variability, float(v.start)) == ("local", "constant", c.value)
+    flow = by_name["flow_model"]
+    assert flow.type == "Integer"
+    assert "0 = polynomial" in flow.description and "1 = iso6358" in flow.description
+    with zipfile.ZipFile(bench_fmu) as zf:
+        html = zf.read("documentation/index.html").decode()
+    fit = physics.polynomial_fit()
+    assert f"{fit.q_in[5]:.17g}" in html and f"{fit.max_error_rel:.4g}" in html
+
+
+def test_cache_reuses_and_build_is_reproducible(fmus, tmp_path):
+    stamp_before = {n: p.stat().st_mtime_ns for n, p in fmus.items()}
+    again = build.build_all(fmus["LoadForcePID"].parent)
+    assert {n: p.stat().st_mtime_ns for n, p in again.items()} == stamp_before
+    fresh = build.build_all(tmp_path / "a", force=True)
+    for name, path in fresh.items():
+        assert path.read_bytes() == fmus[name].read_bytes(), f"{name}: the same sources gave different bytes"
+
+
+def test_no_compiler_is_one_clear_line(monkeypatch, tmp_path, capsys):
+    monkeypatch.setenv("CC", "no-such-cc-compiler")
+    assert cli_main(["build", "--out", str(tmp_path), "--force"]) == 1
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "no-such-cc-compiler" in err and "compiler" in err
+
+
+@pytest.mark.parametrize("name", ["ElectropneumaticBench", "LoadForcePID"])
+def test_fmpy_simulate_runs(fmus, name):
+    result = simulate_fmu(str(fmus[name]), stop_time=0.2, output_interval=2e-4,
+                          start_values={"u": 2.0} if name == "ElectropneumaticBench" else {"F_ref": 50.0})
+    assert len(result) == 1001
+    for field in result.dtype.names:
+        assert np.all(np.isfinite(result[field]))
+    if name == "ElectropneumaticBench":
+        assert result["y"][-1] > 1e-3
+    else:
+        assert result["u_load"][-1] == pytest.approx(0.01 * 50 + 0.05 * 50 * 0.2, rel=1e-9)
+
+
+def _run_script(script: str, fmus) -> dict:
+    proc = subprocess.run(
+        [sys.executable, str(SCRIPTS / script), str(fmus["ElectropneumaticBench"]),
+         str(fmus["LoadForcePID"])],
+        capture_output=True, text=True, timeout=120, check=False,
+    )
+    assert proc.returncode == 0, f"{script} exited with {proc.returncode}: {proc.stderr[-2000:]}"
+    line = next(line for line in reversed(proc.stdout.splitlines()) if line.startswith("{"))
+    return json.loads(line)
+
+
+@pytest.mark.parametrize("script", ["run_libcosimpy.py", "run_ecospy.py"])
+def test_other_fmi_tools_run_bench_and_pid(fmus, system_deps, script):
+    result = _run_script(script, fmus)
+    values = np.array([result["bench"][n] for n in BENCH_OUTPUTS] + [result["u_load"]])
+    assert np.all(np.isfinite(values))
+    assert result["bench"]["y"] > 1e-3  # u = 1 V moves the carriage towards +y
+    assert result["bench"]["F_ext"] > 0  # the PID pushes towards its reference of 200 N
+
+
+def test_fmpy_rebuilds_from_shipped_sources(bench_fmu, tmp_path):
+    """FMPy's CMake build of sources/ gives a binary with the same outputs as the shipped one."""
+    from fmpy import extract
+    from fmpy.build import build_platform_binary
+
+    folder = Path(extract(str(bench_fmu), str(tmp_path / "unzipped")))
+    shipped = folder / "binaries" / "linux64" / "ElectropneumaticBench.so"
+    original = shipped.read_bytes()
+    shipped.unlink()
+    subprocess_log = tmp_path / "cmake"
+    subprocess_log.mkdir()
+    build_platform_binary(folder, build_dir=subprocess_log)
+    assert shipped.is_file() and shipped.read_bytes() != original
+    rebuilt = tmp_path / "rebuilt.fmu"
+    with zipfile.ZipFile(rebuilt, "w") as zf:
+        for p in sorted(folder.rglob("*")):
+            if p.is_file():
+                zf.write(p, p.relative_to(folder).as_posix())
+    traces = []
+    for fmu in (bench_fmu, rebuilt):
+        inst = Instance(fmu, params={"F_c": 50.0, "tau_valve": 1.5e-3})
+        rows = []
+        for k in range(500):
+            inst.set(u=3.0 * np.sin(20 * k * 2e-4), u_load=-1.0)
+            inst.step(2e-4)
+            rows.append(inst.get(*BENCH_OUTPUTS))
+        inst.free()
+        traces.append(np.array(rows))
+    print(f"rebuilt binary: max |difference| = {np.max(np.abs(traces[1] - traces[0])):.3g}")
+    np.testing.assert_allclose(traces[1], traces[0], rtol=1e-12, atol=1e-15)
+
+
+def test_concurrent_builds_into_one_folder_give_working_fmus(tmp_path):
+    """Two processes forcing a build into the same folder: the lock serialises them."""
+    cmd = [sys.executable, "-m", "fmu_plant", "build", "--force", "--out", str(tmp_path)]
+    procs = [subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for _ in range(2)]
+    for proc in procs:
+        _, err = proc.communicate(timeout=300)
+        assert proc.returncode == 0, err
+    for name in ("ElectropneumaticBench", "LoadForcePID"):
+        fmu = tmp_path / f"{name}.fmu"
+        assert validate_fmu(str(fmu)) == []
+        inst = Instance(fmu)
+        inst.step(2e-4)
+        inst.free()
+    assert not list(tmp_path.glob(".*.tmp")) and not list(tmp_path.glob(f".{name}-*"))

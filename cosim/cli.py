@@ -164,6 +164,27 @@ def cmd_schema(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def cmd_sweep(args: argparse.Namespace) -> int:
+    from fmu_plant.build import BuildError
+
+    from .sweep import run_sweep, summary
+
+    if args.workers is not None and args.workers < 1:
+        raise CliError(f"cosim sweep: --workers must be at least 1 (got {args.workers})")
+    if args.in_process and args.scheduler:
+        raise CliError("cosim sweep: give either --in-process or --scheduler, not both")
+    try:
+        result = run_sweep(args.sweep, args.out, scheduler=args.scheduler, workers=args.workers,
+                           in_process=args.in_process, retry_failed=args.retry_failed)
+    except BuildError as exc:
+        raise CliError(f"cosim: cannot build the FMUs: {exc}", EXIT_BUILD) from None
+    print(summary(result))
+    if result.failed:
+        print(f"cosim sweep: {result.failed} of {len(result.rows)} runs failed (see sweep.csv)", file=sys.stderr)
+        return EXIT_RUN_FAILED
+    return EXIT_OK
+
+
 def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="cosim", description=DESCRIPTION,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -191,6 +212,17 @@ def parser() -> argparse.ArgumentParser:
     v.set_defaults(func=cmd_validate)
     sub.add_parser("list", help="list the shipped scenarios").set_defaults(func=cmd_list)
     sub.add_parser("schema", help="print the JSON schema of scenario files").set_defaults(func=cmd_schema)
+    w = sub.add_parser("sweep", help="many runs (a grid or a Monte Carlo) on Dask",
+                       description="Run a sweep file on a local Dask cluster (one worker per core), an existing "
+                                   "scheduler or in this process; write runs/<hash>/, sweep.csv, pareto.png and "
+                                   "spread.png. Runs already done are skipped.")
+    w.add_argument("sweep", help="sweep YAML, e.g. scenarios/sweeps/robustness.yaml")
+    w.add_argument("--out", help="output folder (default: results/sweeps/<sweep name>)")
+    w.add_argument("--scheduler", metavar="ADDRESS", help="address of a running Dask scheduler (tcp://host:8786)")
+    w.add_argument("--workers", type=int, help="workers of the local cluster (default: one per core)")
+    w.add_argument("--in-process", action="store_true", help="run one after the other in this process (debug)")
+    w.add_argument("--retry-failed", action="store_true", help="rerun the runs that failed before")
+    w.set_defaults(func=cmd_sweep)
     return p
 
 

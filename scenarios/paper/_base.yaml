@@ -13,12 +13,14 @@ load:
   kind: sine            # F_ref = 500 sin(0.34 pi t) N, tracked by the load PID FMU
   amplitude: 500.0
   frequency: 0.17
+# Calibrated (issue 5, docs/reproduction.md): SPEC 2.2's starting values plus a 0.3 V dead band.
 bench:
   flow_model: iso6358   # the bench's truth: ISO 6358 flows, while the controller knows the polynomial fit
   phi_scale: 1.15       # leakage flow 15 % above the nominal: worn spool lands
   psi_scale: 0.95       # controlled flow 5 % below the nominal: conductance tolerance of the valves
   F_c: 50.0             # Coulomb friction of the seals and the carriage guides (N)
   tau_valve: 1.5e-3     # servodistributor spool lag (s), the order of a proportional valve's bandwidth
+  u_db: 0.3             # spool overlap of a proportional valve (V): 3 % of the stroke, hurts small commands
 controller:
   k1: 3000.0
   k2: 1500.0

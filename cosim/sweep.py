@@ -1,0 +1,495 @@
+"""Sweeps: many runs of the paper's bench on Dask's distributed scheduler (``cosim sweep``).
+
+:func:`run_sweep` reads a sweep file (format in :mod:`cosim.sweep_schema`), expands it into runs,
+validates every run's scenario before any starts, runs the ones not done yet and writes::
+
+    <out>/runs/<hash>/metrics.json, scenario.yaml   one folder per run (trace and plots off by default)
+    <out>/sweep.csv                                 one row per run: parameters, metrics, status
+    <out>/pareto.png                                energy vs Mean(|e_y|) per base, Pareto front
+    <out>/spread.png                                box plots of each metric per base
+
+``<hash>`` is the first 16 hex digits of the sha256 of the run's resolved scenario as canonical
+JSON, so a rerun skips the runs whose ``metrics.json`` says ``ok`` (and failed ones, unless
+``retry_failed``). A run that fails or raises is recorded with its reason; the others go on.
+
+Runs go to a :class:`~distributed.LocalCluster` (one single-threaded worker process per core) by
+default, to an existing scheduler given its address, or run one after the other in this process
+(``in_process``, for tests and debugging). Workers import this project and read the FMUs the client
+built, so a remote cluster needs the same environment and a shared file system.
+"""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import io
+import itertools
+import json
+import math
+import os
+import statistics
+import sys
+import time
+import zlib
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from . import scenario as sc
+from .run import _atomic_write
+from .sweep_schema import Distribution, MonteCarlo, Sweep, SweepError, load_sweep, nest
+
+METRICS = ("energy", "mean_abs_error", "std_u", "mean_alpha")
+METRIC_LABELS = {"energy": "Energy (V^2 s)", "mean_abs_error": "Mean(|e_y|) (m)", "std_u": "Std(u) (V)",
+                 "mean_alpha": "Mean(alpha)"}
+SWEEP_OUTPUT_DEFAULTS = {"output": {"trace": False, "plots": False}}
+
+
+@dataclass(frozen=True)
+class Run:
+    """One run of a sweep: a base scenario with the swept parameters of point ``index`` set.
+
+    ``index`` is the grid point or Monte Carlo draw, the same for every base, so rows with equal
+    ``index`` compare the controllers on the same bench.
+    """
+
+    index: int
+    base: str
+    parameters: dict[str, Any]
+    data: dict[str, Any]
+    hash: str
+
+
+@dataclass
+class SweepResult:
+    """What a sweep produced: one row per run, the counts and the files written."""
+
+    sweep: Sweep
+    rows: list[dict[str, Any]]
+    out_dir: Path
+    ran: int
+    skipped: int
+    wall_s: float
+    workers: int
+    files: list[Path] = field(default_factory=list)
+
+    @property
+    def ok(self) -> int:
+        return sum(r["status"] == "ok" for r in self.rows)
+
+    @property
+    def failed(self) -> int:
+        return len(self.rows) - self.ok
+
+
+# ------------------------------------------------------------------------------------------
+# Expanding a sweep into runs
+# ------------------------------------------------------------------------------------------
+
+
+def draw(dist: Distribution, rng: np.random.Generator) -> Any:
+    """One value of ``dist`` as a plain Python value."""
+    if dist.uniform is not None:
+        return float(rng.uniform(*dist.uniform))
+    if dist.normal is not None:
+        return float(rng.normal(dist.normal.mean, dist.normal.std))
+    if dist.loguniform is not None:
+        lo, hi = dist.loguniform
+        return float(math.exp(rng.uniform(math.log(lo), math.log(hi))))
+    assert dist.choice is not None
+    return dist.choice[int(rng.integers(len(dist.choice)))]
+
+
+def draws(mc: MonteCarlo) -> list[dict[str, Any]]:
+    """The ``count`` Monte Carlo points. Draw ``i`` of parameter ``key`` comes from its own stream
+    ``SeedSequence(seed, spawn_key=(i, crc32(key)))``: it does not change when ``count`` grows or
+    another parameter is added, and every base gets the same benches."""
+    points = []
+    for i in range(mc.count):
+        point = {}
+        for key, dist in mc.parameters.items():
+            stream = np.random.SeedSequence(mc.seed, spawn_key=(i, zlib.crc32(key.encode())))
+            point[key] = draw(dist, np.random.default_rng(stream))
+        points.append(point)
+    return points
+
+
+def points(sweep: Sweep) -> list[dict[str, Any]]:
+    """The swept values of every run of one base: the grid's cartesian product (the last key
+    varying fastest), the Monte Carlo draws, or one empty point."""
+    if sweep.grid is not None:
+        keys = list(sweep.grid)
+        return [dict(zip(keys, values)) for values in itertools.product(*sweep.grid.values())]
+    if sweep.monte_carlo is not None:
+        return draws(sweep.monte_carlo)
+    return [{}]
+
+
+def scenario_hash(resolved: dict[str, Any]) -> str:
+    """First 16 hex digits of the sha256 of the resolved scenario as canonical JSON."""
+    text = json.dumps(resolved, sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def _sweep_lines(where: sc.Where, sweep: Sweep) -> sc.Where:
+    """Scenario key paths -> the sweep file's line that sets them (overrides and swept keys)."""
+    lines: sc.Where = {}
+    for path, loc in where.items():
+        if path[:1] == ("overrides",) and len(path) > 1:
+            lines[tuple(".".join(path[1:]).split("."))] = loc
+    for key in sweep.swept:
+        path = ("grid", key) if sweep.grid is not None else ("monte_carlo", "parameters", key)
+        lines[tuple(key.split("."))] = where[path]
+    return lines
+
+
+def expand(sweep: Sweep, where: sc.Where, source: str | Path) -> list[Run]:
+    """Every run of the sweep, each scenario validated (and its controller built once).
+
+    Raises :class:`SweepError` naming the run, its parameters and the key at the first bad run.
+    """
+    from .run import make_controller
+
+    folder = Path(source).parent
+    sweep_lines = _sweep_lines(where, sweep)
+    overrides = nest(sweep.overrides)
+    runs: list[Run] = []
+    names: dict[str, str] = {}
+    the_points = points(sweep)
+    for base in sweep.bases:
+        base_where: sc.Where = {}
+        base_data = sc._read(folder / base, base_where)
+        run_where = {**base_where, **sweep_lines}
+        for index, point in enumerate(the_points):
+            data = sc._merge(sc._merge(base_data, SWEEP_OUTPUT_DEFAULTS), overrides)
+            data = sc._merge(data, nest(point))
+            label = f"run {index} of {base}" + (f" ({_values(point)})" if point else "")
+            try:
+                scenario = sc.from_data(data, run_where, str(folder / base))
+                make_controller(scenario)
+            except sc.ScenarioError as exc:
+                raise SweepError(f"{exc} [{label}]") from None
+            if names.setdefault(scenario.name, base) != base:
+                raise SweepError(f"{source}: base: {base} and {names[scenario.name]} are both named "
+                                 f"{scenario.name!r}; the table tells bases apart by name")
+            resolved = scenario.resolved()
+            runs.append(Run(index, scenario.name, point, resolved, scenario_hash(resolved)))
+    return runs
+
+
+def _values(point: dict[str, Any]) -> str:
+    return ", ".join(f"{k}={v!r}" for k, v in point.items())
+
+
+def plan(path: str | Path) -> tuple[Sweep, list[Run]]:
+    """Read, validate and expand a sweep file without running anything."""
+    sweep, where = load_sweep(path)
+    return sweep, expand(sweep, where, path)
+
+
+# ------------------------------------------------------------------------------------------
+# Running
+# ------------------------------------------------------------------------------------------
+
+
+def execute_run(data: dict[str, Any], folder: str, fmu_dir: str | None = None) -> dict[str, Any]:
+    """Run one resolved scenario into ``folder``; return its metrics. This is the worker's task.
+
+    It takes plain data (cheap to pickle) and builds its own slaves from the FMUs in ``fmu_dir``.
+    A run that raises is recorded as ``failed`` with the exception in ``metrics.json``; only
+    ``KeyboardInterrupt`` goes through.
+    """
+    from .run import default_slaves, run_scenario
+
+    out = Path(folder)
+    try:
+        scenario = sc.from_data(data)
+        slaves = default_slaves(scenario, Path(fmu_dir) if fmu_dir else None)
+        return run_scenario(scenario, out, slaves=slaves).metrics
+    except Exception as exc:  # noqa: BLE001 - one run's failure must not stop the sweep
+        metrics = {"status": "failed", "error": f"{type(exc).__name__}: {exc}", "wall_s": None}
+        out.mkdir(parents=True, exist_ok=True)
+        _atomic_write(out / "scenario.yaml", yaml.safe_dump(data, sort_keys=False))
+        _atomic_write(out / "metrics.json", json.dumps(metrics, indent=2) + "\n")
+        return metrics
+
+
+def previous_metrics(folder: Path) -> dict[str, Any] | None:
+    """The metrics an earlier sweep left in ``folder``, or ``None`` (missing or unreadable)."""
+    try:
+        metrics = json.loads((folder / "metrics.json").read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+    return metrics if isinstance(metrics, dict) else None
+
+
+def _reusable(metrics: dict[str, Any] | None, retry_failed: bool) -> bool:
+    if metrics is None:
+        return False
+    return metrics.get("status") == "ok" or (metrics.get("status") == "failed" and not retry_failed)
+
+
+class _Progress:
+    """tqdm bar of the runs (done, failed, left) on a terminal; silent otherwise."""
+
+    def __init__(self, total: int, enabled: bool, label: str) -> None:
+        self.failed = 0
+        self.bar = None
+        if enabled and total:
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=total, desc=label, unit="run", file=sys.stderr, leave=False)
+
+    def update(self, status: str) -> None:
+        self.failed += status != "ok"
+        if self.bar is not None:
+            self.bar.update(1)
+            left = self.bar.total - self.bar.n
+            self.bar.set_postfix_str(f"failed {self.failed}, left {left}")
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+
+
+def _in_process(tasks: list[tuple[Run, Path]], fmu_dir: str, done: Callable[[Run, dict], None]) -> None:
+    for run, folder in tasks:
+        metrics = execute_run(run.data, str(folder), fmu_dir)
+        done(run, metrics)
+        if metrics.get("status") == "interrupted":  # Ctrl-C reached the master, not us
+            raise KeyboardInterrupt
+
+
+def _on_dask(tasks: list[tuple[Run, Path]], fmu_dir: str, done: Callable[[Run, dict], None],
+             scheduler: str | None, workers: int) -> None:
+    import logging
+
+    from distributed import Client, LocalCluster, as_completed
+
+    cluster = None
+    try:
+        if scheduler is None:
+            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                   host="127.0.0.1", dashboard_address="127.0.0.1:0", silence_logs=logging.ERROR)
+            client = Client(cluster)
+        else:
+            client = Client(scheduler, timeout=10)
+    except (OSError, TimeoutError) as exc:
+        raise SweepError(f"cannot reach the Dask scheduler {scheduler or '(local cluster)'}: {exc}") from None
+    try:
+        futures = {
+            client.submit(execute_run, run.data, str(folder), fmu_dir, key=f"cosim-run-{run.hash}", pure=False): run
+            for run, folder in tasks
+        }
+        try:
+            for future in as_completed(futures):
+                try:
+                    metrics = future.result()
+                except Exception as exc:  # noqa: BLE001 - a lost worker fails its run only
+                    metrics = {"status": "failed", "error": f"{type(exc).__name__}: {exc}", "wall_s": None}
+                done(futures[future], metrics)
+        finally:
+            client.cancel(list(futures))
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+def run_sweep(
+    path: str | Path,
+    out_dir: str | Path | None = None,
+    *,
+    scheduler: str | None = None,
+    workers: int | None = None,
+    in_process: bool = False,
+    retry_failed: bool = False,
+    progress: bool | None = None,
+    fmu_dir: str | Path | None = None,
+) -> SweepResult:
+    """Run the sweep file ``path``; write the runs, ``sweep.csv`` and the plots into ``out_dir``.
+
+    ``out_dir`` defaults to ``results/sweeps/<sweep name>``. ``scheduler`` is the address of a
+    running Dask scheduler; without it a local cluster of ``workers`` processes (default: one per
+    core) is started, or, with ``in_process``, the runs go one after the other in this process.
+    ``progress`` shows a bar (default: when stderr is a terminal). The FMUs are built here, once,
+    into ``fmu_dir`` (default ``build/fmus``) before any run is submitted.
+    """
+    from fmu_plant.build import build_all
+
+    sweep, runs = plan(path)
+    out = Path(out_dir) if out_dir is not None else Path("results") / "sweeps" / sweep.name
+    workers = 1 if in_process else (workers or os.cpu_count() or 1)
+    results: dict[str, dict[str, Any]] = {}
+    tasks: list[tuple[Run, Path]] = []
+    seen: set[str] = set()
+    for run in runs:
+        if run.hash in seen:
+            continue  # two points that resolve to the same scenario run once
+        seen.add(run.hash)
+        folder = out / "runs" / run.hash
+        earlier = previous_metrics(folder)
+        if _reusable(earlier, retry_failed):
+            results[run.hash] = earlier
+        else:
+            tasks.append((run, folder))
+    skipped = len(results)
+    fmus = build_all(fmu_dir) if fmu_dir is not None else build_all()
+    fmu_folder = str(Path(fmus["ElectropneumaticBench"]).resolve().parent)
+    bar = _Progress(len(tasks), sys.stderr.isatty() if progress is None else progress, sweep.name)
+
+    def done(run: Run, metrics: dict[str, Any]) -> None:
+        results[run.hash] = metrics
+        bar.update(metrics.get("status", "failed"))
+
+    wall0 = time.perf_counter()
+    try:
+        if in_process:
+            _in_process(tasks, fmu_folder, done)
+        elif tasks:
+            _on_dask(tasks, fmu_folder, done, scheduler, workers)
+    finally:
+        bar.close()
+        result = SweepResult(sweep, table_rows(sweep, runs, results), out, len(results) - skipped, skipped,
+                             time.perf_counter() - wall0, workers)
+        out.mkdir(parents=True, exist_ok=True)
+        result.files.append(write_table(result, out / "sweep.csv"))
+        result.files += write_plots(result, out)
+    return result
+
+
+# ------------------------------------------------------------------------------------------
+# Table, plots, summary
+# ------------------------------------------------------------------------------------------
+
+
+def table_rows(sweep: Sweep, runs: Iterable[Run], results: dict[str, dict[str, Any]]) -> list[dict[str, Any]]:
+    """One row per run; a run without results (the sweep was interrupted) has status ``pending``."""
+    rows = []
+    for run in runs:
+        m = results.get(run.hash, {"status": "pending"})
+        row: dict[str, Any] = {"hash": run.hash, "index": run.index, "base": run.base}
+        row |= {key: run.parameters.get(key) for key in sweep.swept}
+        row |= {key: m.get(key) for key in METRICS}
+        row |= {"status": m.get("status", "failed"), "error": m.get("error"), "wall_s": m.get("wall_s")}
+        rows.append(row)
+    return rows
+
+
+def write_table(result: SweepResult, path: Path) -> Path:
+    """``sweep.csv``, full precision, written atomically."""
+    buffer = io.StringIO()
+    columns = ["hash", "index", "base", *result.sweep.swept, *METRICS, "status", "error", "wall_s"]
+    writer = csv.DictWriter(buffer, fieldnames=columns, lineterminator="\n")
+    writer.writeheader()
+    for row in result.rows:
+        writer.writerow({k: "" if v is None else v for k, v in row.items()})
+    _atomic_write(path, buffer.getvalue())
+    return path
+
+
+def _ok_values(rows: list[dict[str, Any]], base: str, key: str) -> list[float]:
+    return [r[key] for r in rows if r["base"] == base and r["status"] == "ok" and _finite(r[key])]
+
+
+def _finite(value: Any) -> bool:
+    return isinstance(value, int | float) and math.isfinite(value)
+
+
+def bases(rows: list[dict[str, Any]]) -> list[str]:
+    """The base names in the order of the sweep file."""
+    return list(dict.fromkeys(r["base"] for r in rows))
+
+
+def pareto_front(points: Iterable[tuple[float, float]]) -> list[tuple[float, float]]:
+    """The points no other point beats on both coordinates (lower is better), by the first one."""
+    front: list[tuple[float, float]] = []
+    for x, y in sorted(points):
+        if not front or y < front[-1][1]:
+            front.append((x, y))
+    return front
+
+
+def write_plots(result: SweepResult, out: Path) -> list[Path]:
+    """``pareto.png`` and ``spread.png`` of the runs that finished ``ok`` (none if no run did)."""
+    from .plots import _save, plt
+
+    rows, names = result.rows, bases(result.rows)
+    if not any(r["status"] == "ok" for r in rows):
+        return []
+    fig, ax = plt.subplots(figsize=(7.0, 5.0))
+    everything: list[tuple[float, float]] = []
+    point_of: dict[tuple[float, float], dict[str, Any]] = {}
+    for name in names:
+        pts = [(r["energy"], r["mean_abs_error"]) for r in rows if r["base"] == name and r["status"] == "ok"
+               and _finite(r["energy"]) and _finite(r["mean_abs_error"])]
+        everything += pts
+        point_of |= {(r["energy"], r["mean_abs_error"]): r for r in rows if r["base"] == name}
+        if pts:
+            ax.scatter(*zip(*pts), s=18, alpha=0.75, label=name)
+    front = pareto_front(everything)
+    if front:
+        ax.step(*zip(*front), where="post", color="black", lw=1.2, ls="--", label="Pareto front")
+        ax.scatter(*zip(*front), s=60, facecolors="none", edgecolors="black")
+    if result.sweep.grid is not None and len(front) <= 12:  # name the grid points on the front
+        for x, y in front:
+            text = ", ".join(f"{k.rsplit('.', 1)[-1]}={point_of[x, y][k]:g}" if _finite(point_of[x, y][k])
+                             else f"{k.rsplit('.', 1)[-1]}={point_of[x, y][k]}" for k in result.sweep.swept)
+            ax.annotate(text, (x, y), xytext=(4, 4), textcoords="offset points", fontsize=7)
+    if everything and min(min(p) for p in everything) > 0:
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+    ax.set_xlabel(METRIC_LABELS["energy"])
+    ax.set_ylabel(METRIC_LABELS["mean_abs_error"])
+    ax.set_title(f"{result.sweep.name}: energy vs tracking error (lower left is better)")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8)
+    files = [_save(fig, out / "pareto.png")]
+
+    fig, axes = plt.subplots(2, 2, figsize=(10.0, 7.0))
+    for ax, key in zip(axes.flat, METRICS):
+        data = [_ok_values(rows, name, key) for name in names]
+        shown = [i for i, d in enumerate(data) if d]
+        if shown:
+            ax.boxplot([data[i] for i in shown], positions=range(len(shown)))
+            ax.set_xticks(range(len(shown)), [names[i] for i in shown], rotation=15, fontsize=8)
+            if key in ("energy", "mean_abs_error") and min(min(data[i]) for i in shown) > 0:
+                ax.set_yscale("log")
+        ax.set_title(METRIC_LABELS[key], fontsize=10)
+        ax.grid(True, axis="y", which="both", alpha=0.3)
+    fig.suptitle(f"{result.sweep.name}: spread of the metrics per base ({result.ok} runs ok)")
+    fig.tight_layout()
+    files.append(_save(fig, out / "spread.png"))
+    return files
+
+
+def medians(rows: list[dict[str, Any]]) -> dict[str, dict[str, float | None]]:
+    """Per base, the median of each metric over its ``ok`` runs (``None`` if there is none)."""
+    return {name: {key: (statistics.median(v) if (v := _ok_values(rows, name, key)) else None)
+                   for key in METRICS} for name in bases(rows)}
+
+
+def summary(result: SweepResult) -> str:
+    """The text ``cosim sweep`` prints at the end: counts, per-base medians, failures, files."""
+    total = len(result.rows)
+    lines = [f"sweep {result.sweep.name}: {total} runs, {result.ok} ok, {result.failed} failed; "
+             f"{result.skipped} skipped (done before), {result.ran} run now in {result.wall_s:.1f} s "
+             f"on {result.workers} worker(s)"]
+    header = f"  {'median of ok runs':<22}" + "".join(f"{k:>16}" for k in METRICS) + f"{'ok/runs':>10}"
+    lines.append(header)
+    for name, values in medians(result.rows).items():
+        n = sum(r["base"] == name for r in result.rows)
+        ok = sum(r["base"] == name and r["status"] == "ok" for r in result.rows)
+        cells = "".join(f"{'-' if v is None else f'{v:.4g}':>16}" for v in values.values())
+        lines.append(f"  {name:<22}{cells}{f'{ok}/{n}':>10}")
+    failed = [r for r in result.rows if r["status"] != "ok"]
+    for row in failed[:5]:
+        lines.append(f"  {row['status']}: {row['base']} run {row['index']} ({row['hash']}): {row['error']}")
+    if len(failed) > 5:
+        lines.append(f"  ... and {len(failed) - 5} more, see sweep.csv")
+    lines.append(f"  results in {result.out_dir}/ ({', '.join(p.name for p in result.files)})")
+    return "\n".join(lines)

@@ -1,0 +1,54 @@
+"""Golden traces of the shipped paper scenarios: band comparison per signal, metrics, determinism.
+
+Regenerate with ``python -m cosim.golden --regen`` after a reviewed change of behaviour.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from cosim import golden
+from cosim import scenario as sc
+from cosim.recorder import TRACE_COLUMNS
+from cosim.run import run_scenario
+
+pytestmark = pytest.mark.fmu
+
+SCENARIOS = golden.golden_scenarios()
+
+
+@pytest.mark.parametrize("path", SCENARIOS, ids=lambda p: p.stem)
+def test_run_matches_its_golden_trace(path):
+    s = golden.golden_variant(path)
+    folder = golden.GOLDEN_DIR / s.name
+    assert (folder / "trace.csv").exists(), f"no golden for {s.name}: run python -m cosim.golden --regen"
+    result = run_scenario(s, None)
+    assert result.ok, result.error
+    problems = golden.compare(result.trace, result.metrics, folder)
+    assert not problems, "\n".join(problems)
+
+
+def test_the_comparison_catches_a_change_of_behaviour():
+    folder = golden.GOLDEN_DIR / "paper-switching"
+    ref = golden.read_trace(folder / "trace.csv")
+    metrics = __import__("json").loads((folder / "metrics.json").read_text())
+    assert golden.compare(ref, metrics, folder) == []
+    shifted = {k: v.copy() for k, v in ref.items()}
+    window = (shifted["time"] > 30) & (shifted["time"] < 31)
+    shifted["y"][window] += 1e-3  # a 1 mm excursion for one second
+    shifted["u"][window] *= 1.5  # chattering 50 % stronger
+    problems = golden.compare(shifted, {**metrics, "energy": metrics["energy"] * 1.01}, folder)
+    assert any(p.startswith("y:") for p in problems)
+    assert any(p.startswith("u:") for p in problems)
+    assert any(p.startswith("metric energy") for p in problems)
+
+
+def test_two_runs_on_one_machine_are_bit_identical():
+    data = sc.load(sc.DEFAULT_SCENARIO).resolved()
+    s = sc.from_data({**data, "duration": 3.0, "output": {"plots": False, "trace": False}})
+    a, b = run_scenario(s, None), run_scenario(s, None)
+    for c in TRACE_COLUMNS:
+        np.testing.assert_array_equal(a.trace[c], b.trace[c], err_msg=c)
+    for key in ("energy", "mean_abs_error", "std_u", "mean_alpha"):
+        assert a.metrics[key] == b.metrics[key]

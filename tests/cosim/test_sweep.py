@@ -1,0 +1,249 @@
+"""Sweeps: file validation, Monte Carlo draws, runs in process and on a LocalCluster, resume."""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import pytest
+
+from cosim import cli
+from cosim import sweep as sw
+from cosim.sweep_schema import SweepError, check_path
+
+PAPER = Path(__file__).resolve().parents[2] / "scenarios" / "paper"
+SWITCHING = PAPER / "switching.yaml"
+TWISTING = PAPER / "twisting.yaml"
+
+
+def write(folder: Path, text: str, name: str = "sweep.yaml") -> Path:
+    path = folder / name
+    path.write_text(text)
+    return path
+
+
+def grid_sweep(folder: Path, values: str = "[0.01, 0.02]", extra: str = "") -> Path:
+    return write(folder, f"""\
+name: small
+base: {SWITCHING}
+overrides:
+  duration: 0.5
+grid:
+  controller.eps_s: {values}
+{extra}""")
+
+
+def read_table(path: Path) -> list[dict[str, str]]:
+    with path.open(newline="") as f:
+        return list(csv.DictReader(f))
+
+
+# ------------------------------------------------------------------------------------------
+# Sweep files (no FMU needed)
+# ------------------------------------------------------------------------------------------
+
+HEADER = f"name: bad\nbase: {SWITCHING}\n"
+
+
+@pytest.mark.parametrize(
+    "body, line, expect",
+    [
+        ("colour: red\n", 3, "colour: unknown key; known: name, description, base"),
+        ("grid:\n  controller.eps: [0.1]\n", 4, "grid.controller.eps: unknown scenario key 'controller.eps'"),
+        ("grid:\n  bench.mass: [1.0]\n", 4, "grid.bench.mass: name one bench parameter"),
+        ("grid:\n  controller: [1.0]\n", 4, "grid.controller: controller is a section"),
+        ("grid:\n  duration: []\n", 4, "grid.duration: List should have at least 1 item"),
+        ("monte_carlo:\n  count: 4\n  parameters:\n    bench.F_c: {gauss: [0, 1]}\n", 6,
+         "monte_carlo.parameters.bench.F_c.gauss: unknown key; known: uniform, normal, choice, loguniform"),
+        ("monte_carlo:\n  count: 4\n  parameters:\n    bench.F_c: {uniform: [2, 1]}\n", 6,
+         "monte_carlo.parameters.bench.F_c: uniform: needs finite [lo, hi] with lo <= hi"),
+        ("monte_carlo:\n  count: 4\n  parameters:\n    bench.F_c: {uniform: [0, 1], choice: [1]}\n", 6,
+         "monte_carlo.parameters.bench.F_c: give exactly one distribution"),
+        ("monte_carlo:\n  count: 4\n  parameters:\n    bench.T: {normal: {mean: 293}}\n", 6,
+         "monte_carlo.parameters.bench.T.normal.std: required key missing"),
+        ("monte_carlo:\n  count: 0\n  parameters:\n    bench.T: {choice: [293]}\n", 4,
+         "monte_carlo.count: Input should be greater than or equal to 1"),
+        ("monte_carlo:\n  count: 2\n  parameters:\n    controller.k1: {choice: [1.0]}\n", 6,
+         "monte_carlo.parameters.controller.k1: Monte Carlo draws the bench, sensing, load and seed only"),
+        ("overrides:\n  name: other\n", 4, "overrides.name: name is set by the base scenario"),
+    ],
+)
+def test_bad_sweep_files_are_refused_with_file_line_and_key(tmp_path, body, line, expect):
+    path = write(tmp_path, HEADER + body)
+    with pytest.raises(SweepError) as exc:
+        sw.plan(path)
+    message = str(exc.value)
+    assert message.startswith(f"{path}:{line}: "), message
+    assert expect in message
+    assert "\n" not in message
+
+
+def test_a_bad_value_in_one_generated_run_refuses_the_whole_sweep(tmp_path):
+    path = grid_sweep(tmp_path, values="[0.01, -0.02]")
+    with pytest.raises(SweepError) as exc:
+        sw.plan(path)
+    assert str(exc.value) == (
+        f"{path}:6: controller.eps_s: Input should be greater than 0 "
+        f"[run 1 of {SWITCHING} (controller.eps_s=-0.02)]"
+    )
+
+
+def test_a_bad_override_points_at_the_sweep_file(tmp_path):
+    path = write(tmp_path, HEADER + "overrides:\n  bench.M: -1.0\n")
+    with pytest.raises(SweepError, match=rf"^{path}:4: bench\.M: must be > 0 \(got -1\.0\) \[run 0 of"):
+        sw.plan(path)
+
+
+def test_a_missing_base_is_refused(tmp_path):
+    path = write(tmp_path, "name: bad\nbase: [no-such.yaml]\n")
+    with pytest.raises(SweepError, match=rf"^{path}:2: base\.0: no such scenario file 'no-such\.yaml'"):
+        sw.plan(path)
+
+
+def test_the_cli_refuses_a_bad_sweep_with_exit_2_and_one_line(tmp_path, capsys):
+    path = write(tmp_path, HEADER + "grid:\n  bench.nope: [1]\n")
+    assert cli.main(["sweep", str(path), "--in-process"]) == cli.EXIT_BAD_INPUT
+    err = capsys.readouterr().err
+    assert err.startswith(f"cosim: {path}:4: grid.bench.nope: ") and len(err.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize("dotted", ["duration", "controller.eps_s", "bench.F_c", "load.pid.Kp",
+                                    "sensing.L", "controller.params.gain", "master.order", "seed"])
+def test_known_scenario_paths_are_accepted(dotted):
+    assert check_path(dotted) is None
+
+
+def mc_runs(folder: Path, count: int = 6, seed: int = 3) -> list[sw.Run]:
+    text = f"""\
+name: mc
+base: [{SWITCHING}, {TWISTING}]
+overrides:
+  duration: 0.5
+monte_carlo:
+  count: {count}
+  seed: {seed}
+  parameters:
+    bench.F_c: {{uniform: [0.0, 150.0]}}
+    bench.T: {{normal: {{mean: 298.0, std: 3.0}}}}
+    bench.tau_valve: {{choice: [0.0, 1.5e-3]}}
+    sensing.L: {{loguniform: [1.0e+3, 1.0e+5]}}
+"""
+    return sw.plan(write(folder, text, f"mc-{count}-{seed}.yaml"))[1]
+
+
+def test_monte_carlo_draws_are_reproducible_identical_across_bases_and_inside_bounds(tmp_path):
+    runs = mc_runs(tmp_path)
+    assert len(runs) == 12
+    switching = [r.parameters for r in runs if r.base == "paper-switching"]
+    twisting = [r.parameters for r in runs if r.base == "paper-twisting"]
+    assert switching == twisting
+    assert [r.parameters for r in mc_runs(tmp_path)] == [r.parameters for r in runs]
+    assert [r.parameters for r in mc_runs(tmp_path, seed=4)] != [r.parameters for r in runs]
+    assert [r.parameters for r in mc_runs(tmp_path, count=3)][:3] == switching[:3]
+    assert len({p["bench.F_c"] for p in switching}) == 6
+    for p in switching:
+        assert 0.0 <= p["bench.F_c"] <= 150.0 and 1e3 <= p["sensing.L"] <= 1e5
+        assert p["bench.tau_valve"] in (0.0, 1.5e-3)
+    assert all(r.data["bench"]["F_c"] == r.parameters["bench.F_c"] for r in runs)
+    assert all(r.data["output"] == {"every": 1, "plots": False, "trace": False} for r in runs)
+
+
+def test_run_hashes_follow_the_resolved_scenario(tmp_path):
+    runs = sw.plan(grid_sweep(tmp_path, values="[0.01, 0.02, 0.01]"))[1]
+    assert runs[0].hash == runs[2].hash != runs[1].hash
+    assert runs[0].hash == sw.scenario_hash(runs[0].data) and len(runs[0].hash) == 16
+
+
+def test_the_pareto_front_keeps_the_points_nothing_beats_on_both_metrics():
+    points = [(3.0, 1.0), (1.0, 3.0), (2.0, 2.0), (2.5, 2.5), (4.0, 0.5), (1.5, 3.5)]
+    assert sw.pareto_front(points) == [(1.0, 3.0), (2.0, 2.0), (3.0, 1.0), (4.0, 0.5)]
+
+
+def test_a_run_that_raises_is_recorded_as_failed_with_its_reason(tmp_path):
+    metrics = sw.execute_run({"name": "broken", "bench": {"M": -1.0}}, str(tmp_path / "run"))
+    assert metrics["status"] == "failed"
+    assert "ScenarioError" in metrics["error"] and "bench.M" in metrics["error"]
+    assert json.loads((tmp_path / "run" / "metrics.json").read_text())["status"] == "failed"
+
+
+# ------------------------------------------------------------------------------------------
+# Runs (need the FMUs)
+# ------------------------------------------------------------------------------------------
+
+
+@pytest.mark.fmu
+def test_in_process_grid_writes_one_row_per_run_and_the_plots(tmp_path):
+    out = tmp_path / "out"
+    result = sw.run_sweep(grid_sweep(tmp_path), out, in_process=True, progress=False)
+    rows = read_table(out / "sweep.csv")
+    assert [r["controller.eps_s"] for r in rows] == ["0.01", "0.02"]
+    assert all(r["status"] == "ok" and float(r["energy"]) > 0 and float(r["mean_abs_error"]) > 0 for r in rows)
+    assert rows[0]["energy"] != rows[1]["energy"]
+    for row in rows:
+        folder = out / "runs" / row["hash"]
+        assert sorted(p.name for p in folder.iterdir()) == ["metrics.json", "scenario.yaml"]
+    assert (out / "pareto.png").stat().st_size > 0 and (out / "spread.png").stat().st_size > 0
+    assert (result.ok, result.failed, result.ran, result.skipped) == (2, 0, 2, 0)
+    assert "2 runs, 2 ok, 0 failed; 0 skipped" in sw.summary(result)
+
+
+@pytest.mark.fmu
+def test_a_local_cluster_of_two_workers_gives_the_in_process_numbers(tmp_path):
+    path = grid_sweep(tmp_path)
+    remote = sw.run_sweep(path, tmp_path / "dask", workers=2, progress=False)
+    local = sw.run_sweep(path, tmp_path / "local", in_process=True, progress=False)
+    assert remote.workers == 2 and remote.ran == 2
+    assert len(read_table(tmp_path / "dask" / "sweep.csv")) == 2
+    assert (tmp_path / "dask" / "pareto.png").exists() and (tmp_path / "dask" / "spread.png").exists()
+    for a, b in zip(remote.rows, local.rows):
+        assert a["status"] == "ok"
+        assert {k: a[k] for k in sw.METRICS} == {k: b[k] for k in sw.METRICS}  # bitwise
+
+
+@pytest.mark.fmu
+def test_a_failing_run_is_recorded_and_the_others_go_on(tmp_path):
+    # an internal step limit of 1e-13 s cannot split the 0.2 ms macro step: valid, but the FMU
+    # refuses its first fmi2DoStep
+    path = grid_sweep(tmp_path, extra="  bench.h_max: [5.0e-5, 1.0e-13]\n")
+    result = sw.run_sweep(path, tmp_path / "out", in_process=True, progress=False)
+    statuses = [(r["controller.eps_s"], r["bench.h_max"], r["status"]) for r in result.rows]
+    assert statuses == [(0.01, 5e-5, "ok"), (0.01, 1e-13, "failed"), (0.02, 5e-5, "ok"), (0.02, 1e-13, "failed")]
+    for row in result.rows:
+        if row["status"] == "failed":
+            assert "cannot split h" in row["error"] and row["energy"] is not None
+    table = read_table(tmp_path / "out" / "sweep.csv")
+    assert [r["status"] for r in table] == ["ok", "failed", "ok", "failed"]
+    assert "4 runs, 2 ok, 2 failed" in sw.summary(result)
+
+
+@pytest.mark.fmu
+def test_resume_skips_the_runs_done_and_retries_failed_ones_only_when_asked(tmp_path):
+    out = tmp_path / "out"
+    path = grid_sweep(tmp_path, extra="  bench.h_max: [5.0e-5, 1.0e-13]\n")
+    first = sw.run_sweep(path, out, in_process=True, progress=False)
+    mtimes = {p: p.stat().st_mtime_ns for p in out.glob("runs/*/metrics.json")}
+    assert (first.ran, first.skipped, len(mtimes)) == (4, 0, 4)
+
+    again = sw.run_sweep(path, out, in_process=True, progress=False)
+    assert (again.ran, again.skipped) == (0, 4)
+    assert {p: p.stat().st_mtime_ns for p in mtimes} == mtimes
+    assert [r["status"] for r in again.rows] == [r["status"] for r in first.rows]
+
+    retried = sw.run_sweep(path, out, in_process=True, retry_failed=True, progress=False)
+    assert (retried.ran, retried.skipped) == (2, 2)
+    changed = {p for p in mtimes if p.stat().st_mtime_ns != mtimes[p]}
+    assert {json.loads(p.read_text())["status"] for p in changed} == {"failed"} and len(changed) == 2
+
+    grown = grid_sweep(tmp_path, values="[0.01, 0.02, 0.04]", extra="  bench.h_max: [5.0e-5]\n")
+    extended = sw.run_sweep(grown, out, in_process=True, progress=False)
+    assert (extended.ran, extended.skipped) == (1, 2)
+
+
+@pytest.mark.fmu
+def test_the_cli_runs_a_sweep_and_exits_1_when_a_run_failed(tmp_path, capsys):
+    path = grid_sweep(tmp_path, values="[0.01]", extra="  bench.h_max: [5.0e-5, 1.0e-13]\n")
+    assert cli.main(["sweep", str(path), "--in-process", "--out", str(tmp_path / "out")]) == cli.EXIT_RUN_FAILED
+    out, err = capsys.readouterr()
+    assert "sweep small: 2 runs, 1 ok, 1 failed; 0 skipped" in out and "paper-switching" in out
+    assert err.strip() == "cosim sweep: 1 of 2 runs failed (see sweep.csv)"

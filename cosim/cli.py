@@ -180,7 +180,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         raise CliError(f"cosim: cannot build the FMUs: {exc}", EXIT_BUILD) from None
     print(summary(result))
     if result.failed:
-        print(f"cosim sweep: {result.failed} of {len(result.rows)} runs failed (see sweep.csv)", file=sys.stderr)
+        print(f"cosim sweep: {result.failed} of {len(result.rows)} runs failed (see sweep.csv)",
+              file=sys.stderr)
         return EXIT_RUN_FAILED
     return EXIT_OK
 
@@ -213,14 +214,16 @@ def parser() -> argparse.ArgumentParser:
     sub.add_parser("list", help="list the shipped scenarios").set_defaults(func=cmd_list)
     sub.add_parser("schema", help="print the JSON schema of scenario files").set_defaults(func=cmd_schema)
     w = sub.add_parser("sweep", help="many runs (a grid or a Monte Carlo) on Dask",
-                       description="Run a sweep file on a local Dask cluster (one worker per core), an existing "
-                                   "scheduler or in this process; write runs/<hash>/, sweep.csv, pareto.png and "
-                                   "spread.png. Runs already done are skipped.")
+                       description="Run a sweep file on a local Dask cluster (one worker per core), "
+                                   "an existing scheduler or in this process; write runs/<hash>/, "
+                                   "sweep.csv, pareto.png and spread.png. Runs already done are skipped.")
     w.add_argument("sweep", help="sweep YAML, e.g. scenarios/sweeps/robustness.yaml")
     w.add_argument("--out", help="output folder (default: results/sweeps/<sweep name>)")
-    w.add_argument("--scheduler", metavar="ADDRESS", help="address of a running Dask scheduler (tcp://host:8786)")
+    w.add_argument("--scheduler", metavar="ADDRESS",
+                   help="address of a running Dask scheduler (tcp://host:8786)")
     w.add_argument("--workers", type=int, help="workers of the local cluster (default: one per core)")
-    w.add_argument("--in-process", action="store_true", help="run one after the other in this process (debug)")
+    w.add_argument("--in-process", action="store_true",
+                   help="run one after the other in this process (debug)")
     w.add_argument("--retry-failed", action="store_true", help="rerun the runs that failed before")
     w.set_defaults(func=cmd_sweep)
     return p

@@ -35,6 +35,7 @@ import numpy as np
 
 from controller.base import Controller, ControlOutput, Measurement, Reference
 
+from .recorder import CHUNK
 from .slaves import Slave, SlaveError
 
 Order = Literal["gauss-seidel", "jacobi"]
@@ -65,6 +66,7 @@ class Master:
     step: float
     order: Order = "gauss-seidel"
     start_time: float = 0.0
+    native: bool = True  # use the C stepping kernel when every slave and observer allows it
     slaves: list[Slave] = field(default_factory=list)
     signals: list[str] = field(default_factory=list)
     _connections: list[tuple[str, str]] = field(default_factory=list)
@@ -182,7 +184,8 @@ class Master:
                 slave.setup(t0, parameters.get(slave.name, {}))
                 for j, value in enumerate(slave.get_outputs()):
                     bus[self.signals.index(f"{slave.name}.{slave.outputs[j]}")] = value
-            k = self._loop(n_steps, bus, plans, src, ctrl, observers, progress, stop)
+            loop = self._loop_native if self.uses_native(observers) else self._loop
+            k = loop(n_steps, bus, plans, src, ctrl, observers, progress, stop)
         except SlaveError as exc:
             exc.steps_done = k  # type: ignore[attr-defined]
             raise
@@ -192,6 +195,18 @@ class Master:
             for slave in self.slaves:
                 slave.terminate()
         return k
+
+    def uses_native(self, observers: Sequence[Observer] = ()) -> bool:
+        """Whether :meth:`run` takes the C kernel: asked for, every slave a
+        :class:`~cosim.slaves.DirectFMUSlave`, every observer able to take blocks of rows."""
+        from .slaves import DirectFMUSlave
+
+        return (
+            self.native
+            and bool(self.slaves)
+            and all(isinstance(s, DirectFMUSlave) for s in self.slaves)
+            and all(hasattr(o, "observe_rows") for o in observers)
+        )
 
     def _loop(self, n_steps, bus, plans, src, ctrl, observers, progress, stop) -> int:
         """The macro steps. Each slave's outputs (and the controller's) sit contiguously on the bus,
@@ -211,7 +226,7 @@ class Master:
             c1 = c0 + len(ctrl.outputs)
             control_step = ctrl.controller.step
         nan_output = ControlOutput(float("nan"))
-        chunk = 10_000
+        chunk = CHUNK
         k = 0
         try:
             for k0 in range(0, n_steps, chunk):
@@ -261,3 +276,57 @@ class Master:
             exc.steps_done = k  # type: ignore[attr-defined]
             raise
         return k
+
+    def _loop_native(self, n_steps, bus_list, plans, src, ctrl, observers, progress, stop) -> int:
+        """The same macro steps as :meth:`_loop`, the slaves' part done by the C kernel.
+
+        Python keeps the controller and the sources; :class:`~cosim.native.Kernel` gathers the
+        inputs, calls the FMUs in the same order with the same values, writes their outputs on the
+        bus and records each row (bus at ``t_k``, then the inputs given). Observers receive the
+        rows one chunk at a time through ``observe_rows(rows, n_bus)``.
+        """
+        from .native import Kernel
+
+        h, t0 = self.step, self.start_time
+        first = [self.signals.index(f"{s.name}.{s.outputs[0]}") for s in self.slaves]
+        kernel = Kernel(self.slaves, plans, first, len(bus_list), h, self.order == "jacobi", CHUNK)
+        bus = kernel.bus
+        bus[:] = bus_list
+        kstep = kernel.step
+        if ctrl is not None:
+            measure = itemgetter(*ctrl.measured)
+            c0 = ctrl.outputs[0]
+            c1 = c0 + len(ctrl.outputs)
+            control_step = ctrl.controller.step
+
+        def hand_over(n_rows: int) -> None:
+            for obs in observers:
+                obs.observe_rows(kernel.rows[:n_rows], kernel.n_bus)
+
+        k = 0
+        for k0 in range(0, n_steps, CHUNK):
+            k1 = min(k0 + CHUNK, n_steps)
+            ref_rows = ctrl.reference[:, k0:k1].T.tolist() if ctrl is not None else None
+            src_rows = [(i, v[k0:k1].tolist()) for i, v in src]
+            for k in range(k0, k1):
+                t = t0 + k * h
+                for i, values in src_rows:
+                    bus[i] = values[k - k0]
+                if ctrl is not None:
+                    bus[c0:c1] = control_step(t, Measurement._make(measure(bus)), Reference._make(ref_rows[k - k0]))
+                if kstep(t, k - k0):
+                    hand_over(k - k0)
+                    index, call = kernel.failure()
+                    slave = self.slaves[index]
+                    exc = SlaveError(f"{slave.name}: {call} failed at t = {t:.9g} s{slave._last_message()}")
+                    exc.steps_done = k  # type: ignore[attr-defined]
+                    raise exc
+                if stop["signal"] is not None:
+                    hand_over(k - k0 + 1)
+                    exc = Interrupted(f"interrupted by signal {stop['signal']} after {k + 1} of {n_steps} steps")
+                    exc.steps_done = k + 1  # type: ignore[attr-defined]
+                    raise exc
+            hand_over(k1 - k0)
+            if progress is not None:
+                progress(k1)
+        return n_steps

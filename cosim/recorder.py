@@ -116,18 +116,29 @@ class Recorder:
         if len(self._rows) == CHUNK:
             self.flush()
 
+    def observe_rows(self, rows: np.ndarray, n_bus: int) -> None:
+        """A block of steps at once (from the native kernel): each row is the bus at ``t_k``
+        followed by the inputs given to the slaves. Blocks come in chunks of ``CHUNK`` steps."""
+        self.flush()
+        if rows.shape[0]:
+            self._fold(rows[:, :n_bus], rows[:, n_bus:])
+
     def flush(self) -> None:
         """Fold the buffered rows into the metrics and the trace."""
         if not self._rows:
             return
-        bus = np.array(self._rows, dtype=float)
-        applied = np.array(self._applied, dtype=float)
+        self._fold(np.array(self._rows, dtype=float), np.array(self._applied, dtype=float))
+        self._rows.clear()
+        self._applied.clear()
+
+    def _fold(self, bus: np.ndarray, applied: np.ndarray) -> None:
         n = bus.shape[0]
         k = np.arange(self._k0, self._k0 + n)
         ref = self.reference[:, self._k0:self._k0 + n]
         cols: dict[str, np.ndarray] = {"time": k * self.step}
         for name, (kind, i) in self.columns.items():
-            cols[name] = {"bus": bus, "applied": applied}[kind][:, i] if kind != "ref" else ref[i]
+            column = {"bus": bus, "applied": applied}[kind][:, i] if kind != "ref" else ref[i]
+            cols[name] = np.ascontiguousarray(column)  # same sums whatever the row layout
         cols["e"] = cols["y"] - cols["y_ref"]
         self.sums.add(cols["u"], cols["e"], cols["alpha"])
         keep = (k % self.every) == 0
@@ -137,8 +148,6 @@ class Recorder:
         if self._file is not None:
             np.savetxt(self._file, table, fmt="%.17g", delimiter=",")
         self._k0 += n
-        self._rows.clear()
-        self._applied.clear()
 
     def close(self) -> None:
         self.flush()

@@ -123,7 +123,7 @@ def points(sweep: Sweep) -> list[dict[str, Any]]:
     varying fastest), the Monte Carlo draws, or one empty point."""
     if sweep.grid is not None:
         keys = list(sweep.grid)
-        return [dict(zip(keys, values)) for values in itertools.product(*sweep.grid.values())]
+        return [dict(zip(keys, values, strict=True)) for values in itertools.product(*sweep.grid.values())]
     if sweep.monte_carlo is not None:
         return draws(sweep.monte_carlo)
     return [{}]
@@ -210,7 +210,7 @@ def execute_run(data: dict[str, Any], folder: str, fmu_dir: str | None = None) -
         scenario = sc.from_data(data)
         slaves = default_slaves(scenario, Path(fmu_dir) if fmu_dir else None)
         return run_scenario(scenario, out, slaves=slaves).metrics
-    except Exception as exc:  # noqa: BLE001 - one run's failure must not stop the sweep
+    except Exception as exc:  # one run's failure must not stop the sweep
         metrics = {"status": "failed", "error": f"{type(exc).__name__}: {exc}", "wall_s": None}
         out.mkdir(parents=True, exist_ok=True)
         _atomic_write(out / "scenario.yaml", yaml.safe_dump(data, sort_keys=False))
@@ -273,8 +273,8 @@ def _on_dask(tasks: list[tuple[Run, Path]], fmu_dir: str, done: Callable[[Run, d
     cluster = None
     try:
         if scheduler is None:
-            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                   host="127.0.0.1", dashboard_address="127.0.0.1:0", silence_logs=logging.ERROR)
+            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
+                                   dashboard_address="127.0.0.1:0", silence_logs=logging.ERROR)
             client = Client(cluster)
         else:
             client = Client(scheduler, timeout=10)
@@ -282,14 +282,14 @@ def _on_dask(tasks: list[tuple[Run, Path]], fmu_dir: str, done: Callable[[Run, d
         raise SweepError(f"cannot reach the Dask scheduler {scheduler or '(local cluster)'}: {exc}") from None
     try:
         futures = {
-            client.submit(execute_run, run.data, str(folder), fmu_dir, key=f"cosim-run-{run.hash}", pure=False): run
+            client.submit(execute_run, run.data, str(folder), fmu_dir, key=f"cosim-run-{run.hash}"): run
             for run, folder in tasks
         }
         try:
             for future in as_completed(futures):
                 try:
                     metrics = future.result()
-                except Exception as exc:  # noqa: BLE001 - a lost worker fails its run only
+                except Exception as exc:  # a lost worker fails its run only
                     metrics = {"status": "failed", "error": f"{type(exc).__name__}: {exc}", "wall_s": None}
                 done(futures[future], metrics)
         finally:
@@ -430,16 +430,16 @@ def write_plots(result: SweepResult, out: Path) -> list[Path]:
         everything += pts
         point_of |= {(r["energy"], r["mean_abs_error"]): r for r in rows if r["base"] == name}
         if pts:
-            ax.scatter(*zip(*pts), s=18, alpha=0.75, label=name)
+            ax.scatter(*zip(*pts, strict=True), s=18, alpha=0.75, label=name)
     front = pareto_front(everything)
     if front:
-        ax.step(*zip(*front), where="post", color="black", lw=1.2, ls="--", label="Pareto front")
-        ax.scatter(*zip(*front), s=60, facecolors="none", edgecolors="black")
+        ax.step(*zip(*front, strict=True), where="post", color="black", lw=1.2, ls="--", label="Pareto front")
+        ax.scatter(*zip(*front, strict=True), s=60, facecolors="none", edgecolors="black")
     if result.sweep.grid is not None and len(front) <= 12:  # name the grid points on the front
-        for x, y in front:
+        for i, (x, y) in enumerate(front):
             text = ", ".join(f"{k.rsplit('.', 1)[-1]}={point_of[x, y][k]:g}" if _finite(point_of[x, y][k])
                              else f"{k.rsplit('.', 1)[-1]}={point_of[x, y][k]}" for k in result.sweep.swept)
-            ax.annotate(text, (x, y), xytext=(4, 4), textcoords="offset points", fontsize=7)
+            ax.annotate(text, (x, y), xytext=(5, 4 if i % 2 else -10), textcoords="offset points", fontsize=7)
     if everything and min(min(p) for p in everything) > 0:
         ax.set_xscale("log")
         ax.set_yscale("log")
@@ -451,7 +451,7 @@ def write_plots(result: SweepResult, out: Path) -> list[Path]:
     files = [_save(fig, out / "pareto.png")]
 
     fig, axes = plt.subplots(2, 2, figsize=(10.0, 7.0))
-    for ax, key in zip(axes.flat, METRICS):
+    for ax, key in zip(axes.flat, METRICS, strict=True):
         data = [_ok_values(rows, name, key) for name in names]
         shown = [i for i, d in enumerate(data) if d]
         if shown:

@@ -67,7 +67,8 @@ class Distribution(_Strict):
     def _exactly_one(self) -> Distribution:
         given = [kind for kind in DISTRIBUTIONS if getattr(self, kind) is not None]
         if len(given) != 1:
-            raise ValueError(f"give exactly one distribution of {', '.join(DISTRIBUTIONS)} (got {len(given)})")
+            kinds = ", ".join(DISTRIBUTIONS)
+            raise ValueError(f"give exactly one distribution of {kinds} (got {len(given)})")
         bounds = self.uniform or self.loguniform
         if bounds is not None and not (math.isfinite(bounds[0]) and math.isfinite(bounds[1])
                                        and bounds[0] <= bounds[1]):

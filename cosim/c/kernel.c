@@ -1,0 +1,107 @@
+/* One macro step of FMU slaves on a bus of doubles: the per-step part of cosim.master, in C.
+ *
+ * The Python master computes the controller's command and the sources at t_k, writes them on the
+ * bus, then calls cosim_macro_step(). This function does exactly what Master._loop does for FMU
+ * slaves, in the same order and with the same values, so its results are bit-identical:
+ *
+ *   Gauss-Seidel: row <- bus (the bus at t_k); for each slave in order: gather its inputs from
+ *                 the bus, fmi2SetReal, fmi2DoStep(t, h), fmi2GetReal into the bus.
+ *   Jacobi:       for each slave: gather, fmi2SetReal, fmi2GetReal (outputs at t_k with direct
+ *                 feedthrough); row <- bus; every slave fmi2DoStep; every slave fmi2GetReal.
+ *
+ * The recorded row is the bus at t_k followed by the inputs given to each slave (flattened).
+ * It returns 0, or the failing FMI status with ctx->failed_slave and ctx->failed_call set.
+ */
+#include <stddef.h>
+#include <string.h>
+
+typedef int (*set_real_fn)(void *, const unsigned int *, size_t, const double *);
+typedef int (*get_real_fn)(void *, const unsigned int *, size_t, double *);
+typedef int (*do_step_fn)(void *, double, double, int);
+
+typedef struct {
+    void *component;
+    set_real_fn set_real;
+    get_real_fn get_real;
+    do_step_fn do_step;
+    size_t n_in;
+    const unsigned int *in_vr;
+    const size_t *in_src; /* bus index feeding each input */
+    double *in_values;    /* n_in scratch values */
+    size_t n_out;
+    const unsigned int *out_vr;
+    size_t out_first; /* the outputs sit contiguously on the bus from here */
+} cosim_slave;
+
+typedef struct {
+    cosim_slave *slaves;
+    size_t n_slaves;
+    double *bus;
+    size_t n_bus;
+    double h;
+    int jacobi;
+    double *rows;   /* recorded rows, row_len doubles each */
+    size_t row_len; /* n_bus + total number of inputs */
+    int failed_slave;
+    int failed_call; /* 0 set, 1 step, 2 get */
+} cosim_context;
+
+enum { FMI2_WARNING = 1 };
+
+static int fail(cosim_context *ctx, size_t slave, int call, int status) {
+    ctx->failed_slave = (int)slave;
+    ctx->failed_call = call;
+    return status;
+}
+
+static int set_inputs(cosim_context *ctx, size_t i, double *applied) {
+    cosim_slave *s = &ctx->slaves[i];
+    size_t j;
+    int status;
+    for (j = 0; j < s->n_in; j++) {
+        s->in_values[j] = ctx->bus[s->in_src[j]];
+        applied[j] = s->in_values[j];
+    }
+    status = s->set_real(s->component, s->in_vr, s->n_in, s->in_values);
+    return status > FMI2_WARNING ? fail(ctx, i, 0, status) : 0;
+}
+
+static int get_outputs(cosim_context *ctx, size_t i) {
+    cosim_slave *s = &ctx->slaves[i];
+    int status = s->get_real(s->component, s->out_vr, s->n_out, ctx->bus + s->out_first);
+    return status > FMI2_WARNING ? fail(ctx, i, 2, status) : 0;
+}
+
+static int step(cosim_context *ctx, size_t i, double t) {
+    cosim_slave *s = &ctx->slaves[i];
+    int status = s->do_step(s->component, t, ctx->h, 1);
+    return status > FMI2_WARNING ? fail(ctx, i, 1, status) : 0;
+}
+
+int cosim_macro_step(cosim_context *ctx, double t, size_t row) {
+    double *record = ctx->rows + row * ctx->row_len;
+    double *applied = record + ctx->n_bus;
+    size_t i;
+    int status;
+    if (!ctx->jacobi) {
+        memcpy(record, ctx->bus, ctx->n_bus * sizeof(double));
+        for (i = 0; i < ctx->n_slaves; i++) {
+            if ((status = set_inputs(ctx, i, applied)) != 0) return status;
+            applied += ctx->slaves[i].n_in;
+            if ((status = step(ctx, i, t)) != 0) return status;
+            if ((status = get_outputs(ctx, i)) != 0) return status;
+        }
+        return 0;
+    }
+    for (i = 0; i < ctx->n_slaves; i++) {
+        if ((status = set_inputs(ctx, i, applied)) != 0) return status;
+        applied += ctx->slaves[i].n_in;
+        if ((status = get_outputs(ctx, i)) != 0) return status;
+    }
+    memcpy(record, ctx->bus, ctx->n_bus * sizeof(double));
+    for (i = 0; i < ctx->n_slaves; i++)
+        if ((status = step(ctx, i, t)) != 0) return status;
+    for (i = 0; i < ctx->n_slaves; i++)
+        if ((status = get_outputs(ctx, i)) != 0) return status;
+    return 0;
+}

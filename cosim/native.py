@@ -1,0 +1,121 @@
+"""The native stepping kernel (``cosim/c/kernel.c``): the master's per-step FMU calls in C.
+
+:class:`Kernel` binds :class:`~cosim.slaves.DirectFMUSlave` instances to the kernel once; then
+``kernel.step(t, row)`` does one macro step of every slave, in the master's order, from the bus
+(a ctypes array of doubles shared with Python) and records the row. The kernel makes the same FMI
+calls with the same values as :meth:`cosim.master.Master._loop`, so results are bit-identical;
+it removes the Python work between those calls. It is built with the machine's C compiler on
+first use, cached by the hash of its source, under ``build/native/``.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import fcntl
+import hashlib
+import os
+import subprocess
+from ctypes import POINTER, c_double, c_int, c_size_t, c_uint, c_void_p
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+
+SOURCE = Path(__file__).resolve().parent / "c" / "kernel.c"
+FLAGS = ("-std=c99", "-O2", "-fPIC", "-ffp-contract=off", "-Wall", "-Wextra", "-Wpedantic", "-Werror", "-shared")
+
+
+class _Slave(ctypes.Structure):
+    _fields_ = [
+        ("component", c_void_p),
+        ("set_real", c_void_p),
+        ("get_real", c_void_p),
+        ("do_step", c_void_p),
+        ("n_in", c_size_t),
+        ("in_vr", POINTER(c_uint)),
+        ("in_src", POINTER(c_size_t)),
+        ("in_values", POINTER(c_double)),
+        ("n_out", c_size_t),
+        ("out_vr", POINTER(c_uint)),
+        ("out_first", c_size_t),
+    ]
+
+
+class _Context(ctypes.Structure):
+    _fields_ = [
+        ("slaves", POINTER(_Slave)),
+        ("n_slaves", c_size_t),
+        ("bus", POINTER(c_double)),
+        ("n_bus", c_size_t),
+        ("h", c_double),
+        ("jacobi", c_int),
+        ("rows", POINTER(c_double)),
+        ("row_len", c_size_t),
+        ("failed_slave", c_int),
+        ("failed_call", c_int),
+    ]
+
+
+@lru_cache(maxsize=1)
+def library(build_dir: str = "build/native") -> ctypes.CDLL:
+    """Compile (once, cached by content hash) and load the kernel."""
+    from fmu_plant.build import BuildError, compiler_version, find_compiler
+
+    cc = find_compiler()
+    digest = hashlib.sha256(SOURCE.read_bytes() + " ".join(FLAGS).encode() + compiler_version(cc).encode())
+    folder = Path(build_dir) / digest.hexdigest()[:16]
+    target = folder / "libcosim_kernel.so"
+    folder.mkdir(parents=True, exist_ok=True)
+    with open(folder / ".lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if not target.exists():
+            tmp = folder / f".libcosim_kernel.{os.getpid()}.so"
+            proc = subprocess.run([*cc.split(), *FLAGS, "-o", str(tmp), str(SOURCE)], capture_output=True, text=True)
+            if proc.returncode != 0:
+                first = (proc.stderr.strip().splitlines() or ["(no message)"])[0]
+                raise BuildError(f"compiling the stepping kernel failed: {first}")
+            os.replace(tmp, target)
+    lib = ctypes.CDLL(str(target))
+    lib.cosim_macro_step.argtypes = (POINTER(_Context), c_double, c_size_t)
+    lib.cosim_macro_step.restype = c_int
+    return lib
+
+
+class Kernel:
+    """The kernel bound to a set of slaves, a bus and a block of rows to record into."""
+
+    CALLS = ("fmi2SetReal", "fmi2DoStep", "fmi2GetReal")
+
+    def __init__(self, slaves, plans, out_first, n_bus: int, h: float, jacobi: bool, block: int) -> None:
+        self._lib = library()
+        self.slaves = slaves
+        self.bus = (c_double * n_bus)()
+        n_in = sum(len(p) for p in plans)
+        self.row_len = n_bus + n_in
+        self.n_bus = n_bus
+        self.rows = np.zeros((block, self.row_len))
+        self._keep = []  # ctypes buffers the C side points into
+        structs = (_Slave * len(slaves))()
+        for s, slave, plan, first in zip(structs, slaves, plans, out_first):
+            s.component = slave._component.value
+            s.set_real = ctypes.cast(slave._c_set, c_void_p).value
+            s.get_real = ctypes.cast(slave._c_get, c_void_p).value
+            s.do_step = ctypes.cast(slave._c_step, c_void_p).value
+            s.n_in, s.n_out, s.out_first = len(plan), len(slave.outputs), first
+            src = (c_size_t * len(plan))(*plan)
+            values = (c_double * len(plan))()
+            s.in_vr, s.in_src, s.in_values, s.out_vr = slave._in_vrs, src, values, slave._out_vrs
+            self._keep += [src, values]
+        self._structs = structs
+        self._ctx = _Context(structs, len(slaves), self.bus, n_bus, h, int(jacobi),
+                             self.rows.ctypes.data_as(POINTER(c_double)), self.row_len, -1, -1)
+        self._ctx_ref = ctypes.byref(self._ctx)
+        self._call = self._lib.cosim_macro_step
+
+    def step(self, t: float, row: int) -> int:
+        """One macro step from ``t``, recording into ``rows[row]``; 0 or the failing FMI status."""
+        return self._call(self._ctx_ref, t, row)
+
+    def failure(self) -> tuple[int, str]:
+        """The slave index and the FMI call of the last failure."""
+        return self._ctx.failed_slave, self.CALLS[self._ctx.failed_call]

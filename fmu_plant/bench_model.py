@@ -150,4 +150,5 @@ def bench() -> ModelDefinition:
         variables=table, states=STATES, x=x, u=u, p=p,
         rhs_expr=rhs, outputs_expr=outputs, initial_expr=initial, h_lim_expr=h_lim,
         in_domain_expr=ok, equations_html=__doc__ or "",
+        selector="flow_model",  # one C function per flow model: a step evaluates only its own
     )

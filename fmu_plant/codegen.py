@@ -6,9 +6,14 @@ Three products, all written into a build folder (they are build products, never 
    :class:`casadi.CodeGenerator`, renamed with the model prefix (``<id>_rk4_substep``,
    ``<id>_outputs``, ``<id>_initial``, ``<id>_h_lim``, ``<id>_in_domain``). The wrapper calls them
    through CasADi's core API ``fname(arg, res, iw, w, mem)`` with the sizes of ``fname_work()``.
+   For a model with a selector parameter (:attr:`ModelDefinition.selector`, the bench's
+   ``flow_model``), each function that depends on it is generated once per value, with the value
+   substituted: ``<id>_rk4_substep_flow_model_0``, ``<id>_rk4_substep_flow_model_1``.
 2. ``model_config.h``: identifier, GUID, sizes ``N_X, N_U, N_P, N_Y``, the value-reference enum,
    the tables mapping each Real/Integer value reference to ``(kind, index)``, default start
-   values and names for log messages. It is the only model-specific input of the generic wrapper
+   values, names for log messages, and the table ``MODEL_FUNCTION_ROWS`` of the functions to call:
+   one row per value of the selector (``N_VARIANTS`` rows, row ``p[SELECTOR_INDEX] - SELECTOR_MIN``),
+   a single row without one. It is the only model-specific input of the generic wrapper
    ``fmu_plant/c/fmi2_cs_wrapper.c``.
 3. ``modelDescription.xml``: FMI 2.0 Co-Simulation, with units, log categories, source files and a
    ModelStructure whose dependencies come from the model's Jacobian sparsity
@@ -109,26 +114,81 @@ def _kind_and_index(model: ModelDefinition, v: Variable) -> tuple[str, int]:
 # ----------------------------------------------------------------------------------------------
 
 
-def prefixed_function(model: ModelDefinition, name: str) -> ca.Function:
+def c_function_name(model: ModelDefinition, name: str, selector_value: int | None = None) -> str:
+    """``<id>_<name>``, or ``<id>_<name>_<selector>_<value>`` for a specialised function."""
+    if selector_value is None:
+        return f"{model.name}_{name}"
+    return f"{model.name}_{name}_{model.selector}_{selector_value}"
+
+
+def function_variants(model: ModelDefinition) -> list[dict[str, str]]:
+    """The rows of the wrapper's function table: for each selector value, the C name of each function.
+
+    A model without a selector has one row. A function that does not depend on the selector has
+    the same (unspecialised) name in every row.
+    """
+    values: tuple[int | None, ...] = model.selector_values() or (None,)
+    specialised = {name for name in FUNCTIONS if model.depends_on_selector(name)}
+    return [
+        {name: c_function_name(model, name, value if name in specialised else None) for name in FUNCTIONS}
+        for value in values
+    ]
+
+
+def prefixed_function(model: ModelDefinition, name: str, selector_value: int | None = None) -> ca.Function:
     """The model's CasADi function ``name`` renamed ``<id>_<name>`` with dense outputs.
 
     Dense outputs make the generated function write every entry of its result, so the wrapper's
-    arrays map one to one onto the variable table.
+    arrays map one to one onto the variable table. With ``selector_value``, the function is the one
+    specialised for that value of the selector parameter (:meth:`ModelDefinition.specialised`).
     """
-    fn: ca.Function = getattr(model, name)
+    if selector_value is None:
+        fn: ca.Function = getattr(model, name)
+    else:
+        fn = model.specialised(name, selector_value)
     sym_in = fn.sx_in()
     sym_out = [ca.densify(o) for o in fn.call(sym_in)]
-    return ca.Function(f"{model.name}_{name}", sym_in, sym_out, fn.name_in(), fn.name_out())
+    c_name = c_function_name(model, name, selector_value)
+    return ca.Function(c_name, sym_in, sym_out, fn.name_in(), fn.name_out())
+
+
+#: CasADi's ``casadi_fmax``/``casadi_fmin`` return libm's ``fmax``/``fmin``, which the compiler
+#: cannot inline without ``-ffinite-math-only`` (NaN rules): a library call for every min/max of
+#: the RK4 substep, half its cost. They are replaced by the same C99 rule written out (the larger,
+#: resp. smaller, operand; the one that is not NaN; ``y`` when they are equal, ``+-0`` included,
+#: as glibc's x86-64 ``fmax``/``fmin`` do), which compiles to a few branch-free instructions and
+#: gives the same bits on every platform.
+INLINE_MIN_MAX = {
+    "  return fmax(x, y);\n": "  return x > y || y != y ? x : y; /* fmax, inlined by fmu_plant.codegen */\n",
+    "  return fmin(x, y);\n": "  return x < y || y != y ? x : y; /* fmin, inlined by fmu_plant.codegen */\n",
+}
+
+
+def inline_min_max(c_text: str) -> str:
+    """``c_text`` with CasADi's ``casadi_fmax``/``casadi_fmin`` inlined (:data:`INLINE_MIN_MAX`)."""
+    for call, inline in INLINE_MIN_MAX.items():
+        if c_text.count(call) > 1:
+            n = c_text.count(call)
+            raise ValueError(f"the generated C has {n} lines {call.strip()!r}, expected at most one")
+        c_text = c_text.replace(call, inline)
+    return c_text
 
 
 def generate_equations(model: ModelDefinition, out_dir: Path) -> tuple[Path, Path]:
-    """Write ``<id>_equations.c`` and ``.h`` with CasADi's code generator."""
+    """Write ``<id>_equations.c`` and ``.h`` with CasADi's code generator (min/max inlined)."""
     base = f"{model.name}_equations"
     cg = ca.CodeGenerator(f"{base}.c", {"with_header": True})
+    values = model.selector_values()
     for name in FUNCTIONS:
-        cg.add(prefixed_function(model, name))
+        if values and model.depends_on_selector(name):
+            for value in values:
+                cg.add(prefixed_function(model, name, value))
+        else:
+            cg.add(prefixed_function(model, name))
     cg.generate(str(out_dir) + "/")
-    return out_dir / f"{base}.c", out_dir / f"{base}.h"
+    eq_c = out_dir / f"{base}.c"
+    eq_c.write_text(inline_min_max(eq_c.read_text()))
+    return eq_c, out_dir / f"{base}.h"
 
 
 # ----------------------------------------------------------------------------------------------
@@ -153,6 +213,30 @@ def _var_table(model: ModelDefinition, type_: str) -> list[str]:
     return rows
 
 
+def _function_table(model: ModelDefinition, rows: list[dict[str, str]]) -> list[str]:
+    """The ``model_config.h`` lines of the function table (and of the selector, if any)."""
+    lines = [
+        "/* The model's CasADi functions (core API: fname(arg, res, iw, w, mem), fname_work), one row",
+        f" * per variant, in the order {', '.join(FUNCTIONS)}.",
+    ]
+    if model.selector is None:
+        lines.append(" * A single variant: the model has no selector parameter. */")
+    else:
+        lines += [
+            f" * Row i is for the Integer parameter {model.selector} = SELECTOR_MIN + i (p[SELECTOR_INDEX]);",
+            " * the wrapper selects the row whenever that parameter is set, reset or restored. */",
+            f"#define SELECTOR_INDEX {model.parameters.index(model.selector)}",
+            f"#define SELECTOR_MIN {model.selector_values()[0]}",
+        ]
+    lines += [f"#define N_VARIANTS {len(rows)}", "#define MODEL_FUNCTION_ROWS \\"]
+    table = []  # the macro's lines end in a backslash, its cells and rows are comma separated
+    for row in rows:
+        cells = [f"CASADI_FUNCTION({row[name]})" for name in FUNCTIONS]
+        table.append("    {" + ", \\\n     ".join(cells) + "}")
+    lines.append(", \\\n".join(table))
+    return lines
+
+
 def model_config_header(model: ModelDefinition, guid: str) -> str:
     """The text of ``model_config.h`` for ``model``."""
     refs = value_references(model)
@@ -163,7 +247,7 @@ def model_config_header(model: ModelDefinition, guid: str) -> str:
         "N_INTEGER": sum(v.type == "Integer" for v in model.variables),
     }
     ints = [v for v in model.variables if v.type == "Integer"]
-    fn = {name.upper(): f"{model.name}_{name}" for name in FUNCTIONS}
+    rows = function_variants(model)
     lines = [
         f"/* Generated by fmu_plant.codegen from the ModelDefinition {model.name}: do not edit. */",
         "#ifndef MODEL_CONFIG_H",
@@ -175,9 +259,7 @@ def model_config_header(model: ModelDefinition, guid: str) -> str:
         f"#define MODEL_GUID {_c_string(guid)}",
         *[f"#define {k} {v}" for k, v in n.items()],
         "",
-        "/* The model's CasADi functions (core API: fname(arg, res, iw, w, mem), fname_work). */",
-        *[f"#define FN_{k} {v}" for k, v in fn.items()],
-        *[f"#define FN_{k}_WORK {v}_work" for k, v in fn.items()],
+        *_function_table(model, rows),
         "",
         "/* Real value references. */",
         "typedef enum {",

@@ -11,6 +11,11 @@ Functions every model provides (``x`` states, ``u`` inputs, ``p`` parameters in 
 ``initial(p, u) -> x0``       the state at the end of initialisation
 ``h_lim(p) -> h``             the internal RK4 step limit
 ``in_domain(x, p) -> ok``     1 inside the operating domain, 0 outside
+
+A model may name an Integer parameter its ``selector`` (the bench's ``flow_model``): the build then
+generates, for each of the selector's values, the functions that depend on it with that value
+substituted (:meth:`ModelDefinition.specialised`), and the wrapper calls the row of the selected
+value, so that no step evaluates the branches of the other values.
 """
 
 from __future__ import annotations
@@ -57,6 +62,9 @@ class ModelDefinition:
     in_domain_expr: ca.SX
     equations_html: str = ""
     extra_docs: dict[str, str] = field(default_factory=dict)
+    #: An Integer parameter whose values (its ``enum``, a contiguous range) each get specialised C
+    #: functions; ``None`` for a model with a single set of functions.
+    selector: str | None = None
 
     # -- the variable table, by role -------------------------------------------------------
     def _names(self, *causality: str, variability: tuple[str, ...] | None = None) -> tuple[str, ...]:
@@ -137,6 +145,43 @@ class ModelDefinition:
         return ca.Function(
             "rk4_substep", [self.x, self.u, self.p, dt], [x_next], ["x", "u", "p", "dt"], ["x_next"]
         )
+
+    # -- specialisation on the selector parameter ------------------------------------------
+    def selector_values(self) -> tuple[int, ...]:
+        """The values of the selector parameter, in increasing order (empty without a selector)."""
+        if self.selector is None:
+            return ()
+        v = self.variable(self.selector)
+        if v.type != "Integer" or v.causality != "parameter" or not v.enum:
+            raise ValueError(f"{self.name}: {self.selector!r} is not an Integer parameter with an enum")
+        values = tuple(sorted(v.enum))
+        if values != tuple(range(values[0], values[-1] + 1)):
+            raise ValueError(f"{self.name}: the values of the selector {self.selector!r} must be contiguous")
+        return values
+
+    def depends_on_selector(self, name: str) -> bool:
+        """Whether the CasADi function ``name`` (e.g. ``"rk4_substep"``) depends on the selector."""
+        if self.selector is None:
+            return False
+        fn: ca.Function = getattr(self, name)
+        sym_in = fn.sx_in()
+        return any(ca.depends_on(out, self._selector_in(fn, sym_in)) for out in fn.call(sym_in))
+
+    def specialised(self, name: str, value: int) -> ca.Function:
+        """The CasADi function ``name`` with the selector parameter replaced by the constant ``value``.
+
+        Same inputs (the selector's entry of ``p`` is ignored), same outputs. CasADi folds the
+        constant while substituting: ``if_else(flow_model >= 0.5, iso, poly)`` becomes ``iso`` or
+        ``poly``, the other branch disappears, and the kept branch's operations are unchanged.
+        """
+        fn: ca.Function = getattr(self, name)
+        sym_in = fn.sx_in()
+        outs = ca.substitute(fn.call(sym_in), [self._selector_in(fn, sym_in)], [ca.SX(float(value))])
+        return ca.Function(fn.name(), sym_in, outs, fn.name_in(), fn.name_out())
+
+    def _selector_in(self, fn: ca.Function, sym_in: list[ca.SX]) -> ca.SX:
+        """The selector's entry of the input ``p`` among the symbolic inputs ``sym_in`` of ``fn``."""
+        return sym_in[fn.name_in().index("p")][self.parameters.index(self.selector)]
 
     def output_dependencies(self) -> dict[str, list[str]]:
         """Exact direct feedthrough: for each output, the inputs it depends on (Jacobian sparsity)."""

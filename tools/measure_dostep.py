@@ -1,12 +1,15 @@
 """Measure the cost of one fmi2DoStep of each FMU (microseconds), 0.2 ms communication step.
 
 The bench runs with the paper's unmodelled effects (iso6358, phi_scale = 1.15, psi_scale = 0.95,
-F_c = 50 N, tau_valve = 1.5e-3 s: h_lim = min(5e-5, 7.5e-4, 6.8e-5) = 5e-5 s, so 4 RK4 substeps per
-step); the PID at its defaults. The FMU's C function is called through ctypes (FMPy's raw
+F_c = 50 N, tau_valve = 1.5e-3 s, u_db = 0.3 V: h_lim = min(5e-5, 7.5e-4, 6.8e-5) = 5e-5 s, so 4 RK4
+substeps per step); the PID at its defaults. The FMU's C function is called through ctypes (FMPy's raw
 ``fmi2DoStep``), so the figure includes about 1 us of ctypes call overhead, measured separately
 with ``fmi2GetTypesPlatform``-like trivial calls and printed beside it.
 
-Usage: python tools/measure_dostep.py [--steps N] [--out build/fmus]
+Usage: python tools/measure_dostep.py [--steps N] [--out build/fmus] [--prebuilt]
+
+``--prebuilt`` times the FMUs already in ``--out`` as they are (no build), e.g. an older build kept
+for a before/after comparison.
 """
 
 from __future__ import annotations
@@ -15,6 +18,7 @@ import argparse
 import shutil
 import tempfile
 import time
+from pathlib import Path
 
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
@@ -22,7 +26,7 @@ from fmpy.fmi2 import FMU2Slave
 from fmu_plant import build_all
 
 H = 2e-4
-PAPER = {"flow_model": 1, "phi_scale": 1.15, "psi_scale": 0.95, "F_c": 50.0, "tau_valve": 1.5e-3}
+PAPER = {"flow_model": 1, "phi_scale": 1.15, "psi_scale": 0.95, "F_c": 50.0, "tau_valve": 1.5e-3, "u_db": 0.3}
 
 
 def measure(
@@ -73,8 +77,12 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=20000)
     parser.add_argument("--out", default="build/fmus")
+    parser.add_argument("--prebuilt", action="store_true", help="time the FMUs in --out without building")
     args = parser.parse_args()
-    fmus = build_all(args.out)
+    if args.prebuilt:
+        fmus = {name: Path(args.out) / f"{name}.fmu" for name in ("ElectropneumaticBench", "LoadForcePID")}
+    else:
+        fmus = build_all(args.out)
     for name, params, inputs in (
         ("ElectropneumaticBench", PAPER, {"u": 2.0, "u_load": -1.0}),
         ("LoadForcePID", {}, {"F_ref": 100.0, "F_meas": 20.0}),

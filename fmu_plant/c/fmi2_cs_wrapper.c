@@ -2,7 +2,7 @@
  *
  * Hand-written and shared by every FMU of fmu_plant. Everything model-specific comes from the
  * generated "model_config.h": sizes N_X, N_U, N_P, N_Y, the value-reference tables, the start
- * values and the CasADi functions
+ * values and the table MODEL_FUNCTION_ROWS of the CasADi functions
  *
  *   FN_RK4_SUBSTEP(x, u, p, dt) -> x_next     one classical RK4 step, inputs held
  *   FN_OUTPUTS(x, u, p)         -> y          outputs, then calculated locals
@@ -11,9 +11,14 @@
  *   FN_IN_DOMAIN(x, p)          -> ok         1 inside the operating domain
  *
  * called through CasADi's core API fname(arg, res, iw, w, mem) with per-instance work arrays.
+ * The table has N_VARIANTS rows: a model with a selector (an Integer parameter, p[SELECTOR_INDEX])
+ * has one row per value, each with the functions specialised for that value, and the instance
+ * points at the row of its current value; a model without a selector has a single row.
  *
- * fmi2DoStep splits the communication step h into n = ceil(h/h_lim) equal RK4 substeps. There is
- * no global mutable state: each instance owns its values and work arrays.
+ * fmi2DoStep splits the communication step h into n = ceil(h/h_lim) equal RK4 substeps; h_lim
+ * depends on fixed parameters only and is evaluated once, at the end of initialisation (and when
+ * an FMU state is restored). There is no global mutable state: each instance owns its values and
+ * work arrays.
  */
 #include <math.h>
 #include <stdarg.h>
@@ -34,9 +39,21 @@ typedef struct {
 
 #include "model_config.h"
 
+/* A CasADi-generated function: the evaluation and the query of its work-array sizes. */
+typedef int (*CasadiEval)(const casadi_real **arg, casadi_real **res, casadi_int *iw, casadi_real *w, int mem);
+typedef int (*CasadiWork)(casadi_int *sz_arg, casadi_int *sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+typedef struct {
+    CasadiEval eval;
+    CasadiWork work;
+} CasadiFunction;
+#define CASADI_FUNCTION(f) {f, f##_work}
+
+/* The columns of MODEL_FUNCTION_ROWS. */
+enum { FN_RK4_SUBSTEP, FN_OUTPUTS, FN_INITIAL, FN_H_LIM, FN_IN_DOMAIN, N_FUNCTIONS };
+static const CasadiFunction MODEL_FUNCTIONS[N_VARIANTS][N_FUNCTIONS] = {MODEL_FUNCTION_ROWS};
+
 #define STRINGIFY_(x) #x
 #define STRINGIFY(x) STRINGIFY_(x)
-#define N_FUNCTIONS 5
 #define SNAPSHOT_MAGIC "FMUPLNT"
 #define SNAPSHOT_VERSION 1u
 /* Tolerance on h/h_lim before rounding up, so that h = 4*h_lim is 4 substeps, not 5. */
@@ -71,12 +88,15 @@ typedef struct {
     char *instance_name;
     fmi2CallbackFunctions callbacks;
     fmi2Boolean logging_on;
-    Snapshot s;              /* time, model state, state vector, inputs, parameters */
+    Snapshot s;               /* time, model state, state vector, inputs, parameters */
+    /* Derived from the parameters when they are set, reset or restored, not in every step: */
+    const CasadiFunction *fn; /* the row of MODEL_FUNCTIONS of the selector's value */
+    double h_lim;             /* the internal step limit (at the end of initialisation) */
     double x_next[N_X];
     double y[N_Y];
-    int y_valid;             /* y holds outputs(x, u, p) of the current values */
-    int domain_warned;       /* the operating-domain warning is given once per instance */
-    const casadi_real **arg; /* CasADi work arrays, sized by the largest fname_work() */
+    int y_valid;              /* y holds outputs(x, u, p) of the current values */
+    int domain_warned;        /* the operating-domain warning is given once per instance */
+    const casadi_real **arg;  /* CasADi work arrays, sized by the largest fname_work() */
     casadi_real **res;
     casadi_int *iw;
     casadi_real *w;
@@ -147,29 +167,43 @@ static int allowed(Instance *m, const char *function, int states) {
 /* Calling the CasADi functions                                                                 */
 /* ------------------------------------------------------------------------------------------ */
 
+/* The variant of the parameters p: the row of MODEL_FUNCTIONS for the selector's value. The value
+ * is always in range: fmi2SetInteger refuses others and snapshot_ok checks restored states. */
+static const CasadiFunction *functions_for(const double *p) {
+#ifdef SELECTOR_INDEX
+    return MODEL_FUNCTIONS[(int)p[SELECTOR_INDEX] - SELECTOR_MIN];
+#else
+    (void)p;
+    return MODEL_FUNCTIONS[0];
+#endif
+}
+
+/* Call function f of the instance's variant with the arguments and results already in m->arg, m->res. */
+static int call(Instance *m, int f) { return m->fn[f].eval(m->arg, m->res, m->iw, m->w, 0); }
+
 static int call_rk4(Instance *m, const double *x, double dt, double *x_next) {
     m->arg[0] = x; m->arg[1] = m->s.u; m->arg[2] = m->s.p; m->arg[3] = &dt;
     m->res[0] = x_next;
-    return FN_RK4_SUBSTEP(m->arg, m->res, m->iw, m->w, 0);
+    return call(m, FN_RK4_SUBSTEP);
 }
 
 static int call_initial(Instance *m, double *x0) {
     m->arg[0] = m->s.p; m->arg[1] = m->s.u;
     m->res[0] = x0;
-    return FN_INITIAL(m->arg, m->res, m->iw, m->w, 0);
+    return call(m, FN_INITIAL);
 }
 
 static int call_outputs(Instance *m, const double *x, double *y) {
     m->arg[0] = x; m->arg[1] = m->s.u; m->arg[2] = m->s.p;
     m->res[0] = y;
-    return FN_OUTPUTS(m->arg, m->res, m->iw, m->w, 0);
+    return call(m, FN_OUTPUTS);
 }
 
 static double step_limit(Instance *m) {
     double h = NAN;
     m->arg[0] = m->s.p;
     m->res[0] = &h;
-    if (FN_H_LIM(m->arg, m->res, m->iw, m->w, 0)) return NAN;
+    if (call(m, FN_H_LIM)) return NAN;
     return h;
 }
 
@@ -177,7 +211,7 @@ static int in_domain(Instance *m) {
     double ok = 1.0;
     m->arg[0] = m->s.x; m->arg[1] = m->s.p;
     m->res[0] = &ok;
-    if (FN_IN_DOMAIN(m->arg, m->res, m->iw, m->w, 0)) return 0;
+    if (call(m, FN_IN_DOMAIN)) return 0;
     return ok != 0.0;
 }
 
@@ -232,6 +266,8 @@ static void set_defaults(Instance *m) {
     m->s.model_state = STATE_INSTANTIATED;
     memcpy(m->s.u, U_START, sizeof(U_START));
     memcpy(m->s.p, P_START, sizeof(P_START));
+    m->fn = functions_for(m->s.p);
+    m->h_lim = NAN;
     m->y_valid = 0;
     m->domain_warned = 0;
 }
@@ -262,17 +298,13 @@ fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t nC
 /* Creation and destruction                                                                    */
 /* ------------------------------------------------------------------------------------------ */
 
-typedef int (*WorkFunction)(casadi_int *, casadi_int *, casadi_int *, casadi_int *);
-
 fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
                               fmi2String fmuResourceLocation, const fmi2CallbackFunctions *functions,
                               fmi2Boolean visible, fmi2Boolean loggingOn) {
-    static const WorkFunction work[N_FUNCTIONS] = {FN_RK4_SUBSTEP_WORK, FN_OUTPUTS_WORK, FN_INITIAL_WORK,
-                                                   FN_H_LIM_WORK, FN_IN_DOMAIN_WORK};
     casadi_int n_arg = 0, n_res = 0, n_iw = 0, n_w = 0;
     Instance *m;
     size_t len;
-    int i;
+    int i, j;
     (void)fmuResourceLocation;
     (void)visible;
     if (!functions || !functions->logger) return NULL;
@@ -299,13 +331,15 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     len = strlen(instanceName) + 1;
     m->instance_name = (char *)allocate(functions, len, 1);
     if (m->instance_name) memcpy(m->instance_name, instanceName, len);
-    for (i = 0; i < N_FUNCTIONS; i++) {
-        casadi_int a = 0, r = 0, iw = 0, w = 0;
-        work[i](&a, &r, &iw, &w);
-        if (a > n_arg) n_arg = a;
-        if (r > n_res) n_res = r;
-        if (iw > n_iw) n_iw = iw;
-        if (w > n_w) n_w = w;
+    for (i = 0; i < N_VARIANTS; i++) { /* work arrays large enough for every function of every variant */
+        for (j = 0; j < N_FUNCTIONS; j++) {
+            casadi_int a = 0, r = 0, iw = 0, w = 0;
+            MODEL_FUNCTIONS[i][j].work(&a, &r, &iw, &w);
+            if (a > n_arg) n_arg = a;
+            if (r > n_res) n_res = r;
+            if (iw > n_iw) n_iw = iw;
+            if (w > n_w) n_w = w;
+        }
     }
     m->arg = (const casadi_real **)allocate(functions, (size_t)n_arg, sizeof(casadi_real *));
     m->res = (casadi_real **)allocate(functions, (size_t)n_res, sizeof(casadi_real *));
@@ -373,6 +407,7 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
         LOG_ERROR(m, "The initial state %s is not finite.", STATE_NAMES[first_non_finite(m->s.x, N_X)]);
         return fmi2Error;
     }
+    m->h_lim = h_lim;
     m->s.model_state = STATE_STEP_COMPLETE;
     m->y_valid = 0;
     LOG_EVENT(m, "Initialised at t = %.16g, h_lim = %g s.", m->s.time, h_lim);
@@ -529,6 +564,7 @@ fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t
 #ifndef NO_INTEGER_VARIABLES
     for (i = 0; i < nvr; i++) m->s.p[INTEGER_VARIABLES[vr[i]].index] = (double)value[i];
     if (nvr > 0) m->y_valid = 0;
+    m->fn = functions_for(m->s.p); /* the selector may have changed */
 #endif
     return fmi2OK;
 }
@@ -585,6 +621,13 @@ static int snapshot_ok(Instance *m, const char *function, const Snapshot *s) {
         LOG_ERROR(m, "%s: the FMU state holds an invalid model state %d.", function, (int)s->model_state);
         return 0;
     }
+#ifdef SELECTOR_INDEX
+    if (!(s->p[SELECTOR_INDEX] >= SELECTOR_MIN && s->p[SELECTOR_INDEX] < SELECTOR_MIN + N_VARIANTS) ||
+        s->p[SELECTOR_INDEX] != (double)(int)s->p[SELECTOR_INDEX]) {
+        LOG_ERROR(m, "%s: the FMU state holds an invalid selector value %g.", function, s->p[SELECTOR_INDEX]);
+        return 0;
+    }
+#endif
     return 1;
 }
 
@@ -592,6 +635,9 @@ fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate) {
     ENTER("fmi2SetFMUstate", STATEFUL);
     if (!FMUstate || !snapshot_ok(m, "fmi2SetFMUstate", (const Snapshot *)FMUstate)) return fmi2Error;
     memcpy(&m->s, FMUstate, sizeof(Snapshot));
+    /* the parameters may be another instance's: derive what depends on them again */
+    m->fn = functions_for(m->s.p);
+    m->h_lim = step_limit(m);
     m->y_valid = 0;
     return fmi2OK;
 }
@@ -668,7 +714,7 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2R
                   currentCommunicationPoint, m->s.time);
         return fmi2Error;
     }
-    h_lim = step_limit(m);
+    h_lim = m->h_lim;
     ratio = h / h_lim;
     if (!(h_lim > 0.0) || !isfinite(ratio) || ratio > MAX_SUBSTEPS) {
         LOG_ERROR(m, "fmi2DoStep: cannot split h = %.16g into substeps of h_lim = %g.", h, h_lim);

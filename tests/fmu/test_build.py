@@ -46,6 +46,15 @@ def test_fmu_contents(fmus, name):
     assert "<table>" in html and "Equations" in html
 
 
+@pytest.mark.parametrize("name", ["ElectropneumaticBench", "LoadForcePID"])
+def test_min_max_are_inlined_in_the_equations(fmus, name):
+    """No libm fmax/fmin call per min/max (codegen.INLINE_MIN_MAX): the substep's main cost."""
+    with zipfile.ZipFile(fmus[name]) as zf:
+        c_text = zf.read(f"sources/{name}_equations.c").decode()
+    assert "fmax(x, y)" not in c_text and "fmin(x, y)" not in c_text
+    assert c_text.count("inlined by fmu_plant.codegen") == 2
+
+
 def test_bench_documents_polynomial_and_constants(bench_fmu):
     from fmu_plant import physics
 

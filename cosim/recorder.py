@@ -2,7 +2,8 @@
 
 Rows are gathered in chunks of ``CHUNK`` macro steps. At the end of each chunk the metrics'
 running sums take the whole chunk (SPEC 5: never a decimated record), and the rows kept by the
-output's ``every`` are appended to the trace CSV on disk and to the in-memory trace. Memory is
+output's ``every`` are appended to the trace CSV on disk (by :class:`TraceWriter`, on a background
+thread) and to the in-memory trace. Memory is
 flat in the run length apart from the recorded trace itself (streamed to disk; kept in memory only
 at the recording rate).
 
@@ -19,8 +20,6 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import IO
-
 import numpy as np
 
 #: The trace's columns, in file order (issue 4's interface).
@@ -30,6 +29,49 @@ TRACE_COLUMNS = (
 )
 
 CHUNK = 10_000
+
+
+class TraceWriter:
+    """Appends chunks of the trace to a CSV file on a background thread.
+
+    Formatting floats at full precision is the costly part of a trace (about 14 us a row with
+    ``numpy.savetxt``); pyarrow's CSV writer formats each float as its shortest round-trip
+    decimal in C++ and releases the GIL, so on a second core the writing overlaps the run.
+    Chunks are written in order by one thread; :meth:`close` waits for them and re-raises a
+    writing error.
+    """
+
+    def __init__(self, path: Path, columns: tuple[str, ...]) -> None:
+        from concurrent.futures import ThreadPoolExecutor
+
+        self.columns = columns
+        self._file = open(path, "wb")  # noqa: SIM115 - closed in close()
+        self._file.write((",".join(columns) + "\n").encode("ascii"))
+        self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="trace-writer")
+        self._pending: list = []
+
+    def _write(self, table: np.ndarray) -> None:
+        import pyarrow as pa
+        import pyarrow.csv as pa_csv
+
+        arrow = pa.table({c: table[:, i] for i, c in enumerate(self.columns)})
+        pa_csv.write_csv(arrow, self._file, pa_csv.WriteOptions(include_header=False))
+
+    #: Chunks queued at most; past that, append waits, so memory stays flat if the disk is slow.
+    MAX_PENDING = 4
+
+    def append(self, table: np.ndarray) -> None:
+        while self._pending and (self._pending[0].done() or len(self._pending) >= self.MAX_PENDING):
+            self._pending.pop(0).result()  # waits if needed; re-raises a writing error now
+        self._pending.append(self._pool.submit(self._write, table))
+
+    def close(self) -> None:
+        self._pool.shutdown(wait=True)
+        try:
+            for f in self._pending:
+                f.result()
+        finally:
+            self._file.close()
 
 
 @dataclass
@@ -100,15 +142,14 @@ class Recorder:
     _applied: list[list[float]] = field(default_factory=list)
     _k0: int = 0
     _chunks: list[np.ndarray] = field(default_factory=list)
-    _file: IO[str] | None = None
+    _writer: TraceWriter | None = None
 
     def __post_init__(self) -> None:
         missing = [c for c in TRACE_COLUMNS if c not in self.columns and c not in ("time", "e")]
         if missing:
             raise ValueError(f"the recorder has no source for {', '.join(missing)}")
         if self.csv_path is not None:
-            self._file = open(self.csv_path, "w", encoding="ascii", newline="\n")  # noqa: SIM115
-            self._file.write(",".join(TRACE_COLUMNS) + "\n")
+            self._writer = TraceWriter(self.csv_path, TRACE_COLUMNS)
 
     def observe(self, k: int, bus_k: list[float], control, applied: list[list[float]]) -> None:
         self._rows.append(bus_k)
@@ -145,15 +186,15 @@ class Recorder:
         table = np.column_stack([cols[c][keep] for c in TRACE_COLUMNS])
         if self.keep:
             self._chunks.append(table)
-        if self._file is not None:
-            np.savetxt(self._file, table, fmt="%.17g", delimiter=",")
+        if self._writer is not None:
+            self._writer.append(table)
         self._k0 += n
 
     def close(self) -> None:
         self.flush()
-        if self._file is not None:
-            self._file.close()
-            self._file = None
+        if self._writer is not None:
+            self._writer.close()
+            self._writer = None
 
     @property
     def steps(self) -> int:

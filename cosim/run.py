@@ -10,6 +10,7 @@ in ``metrics.json`` (``status``, ``error``).
 from __future__ import annotations
 
 import json
+import math
 import os
 import platform
 import tempfile
@@ -197,6 +198,7 @@ def run_scenario(
         "python": platform.python_version(),
     }
     del steps
+    metrics = {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in metrics.items()}
     result = RunResult(scenario, recorder.trace(), metrics, status, error, out)
     if out is not None:
         if part is not None:

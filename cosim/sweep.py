@@ -20,6 +20,7 @@ built, so a remote cluster needs the same environment and a shared file system.
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import hashlib
 import io
@@ -27,11 +28,13 @@ import itertools
 import json
 import math
 import os
+import signal
 import statistics
 import sys
+import threading
 import time
 import zlib
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -159,12 +162,12 @@ def expand(sweep: Sweep, where: sc.Where, source: str | Path) -> list[Run]:
     overrides = nest(sweep.overrides)
     runs: list[Run] = []
     names: dict[str, str] = {}
-    the_points = points(sweep)
+    swept_points = points(sweep)
     for base in sweep.bases:
         base_where: sc.Where = {}
         base_data = sc._read(folder / base, base_where)
         run_where = {**base_where, **sweep_lines}
-        for index, point in enumerate(the_points):
+        for index, point in enumerate(swept_points):
             data = sc._merge(sc._merge(base_data, SWEEP_OUTPUT_DEFAULTS), overrides)
             data = sc._merge(data, nest(point))
             label = f"run {index} of {base}" + (f" ({_values(point)})" if point else "")
@@ -174,7 +177,8 @@ def expand(sweep: Sweep, where: sc.Where, source: str | Path) -> list[Run]:
             except sc.ScenarioError as exc:
                 raise SweepError(f"{exc} [{label}]") from None
             if names.setdefault(scenario.name, base) != base:
-                raise SweepError(f"{source}: base: {base} and {names[scenario.name]} are both named "
+                raise SweepError(f"{sc._locate(where, ('base',), str(source))}: base: {base} and "
+                                 f"{names[scenario.name]} are both named "
                                  f"{scenario.name!r}; the table tells bases apart by name")
             resolved = scenario.resolved()
             runs.append(Run(index, scenario.name, point, resolved, scenario_hash(resolved)))
@@ -257,6 +261,7 @@ class _Progress:
 
 
 def _in_process(tasks: list[tuple[Run, Path]], fmu_dir: str, done: Callable[[Run, dict], None]) -> None:
+    """The runs one after the other in this process; Ctrl-C stops after recording the current run."""
     for run, folder in tasks:
         metrics = execute_run(run.data, str(folder), fmu_dir)
         done(run, metrics)
@@ -264,8 +269,24 @@ def _in_process(tasks: list[tuple[Run, Path]], fmu_dir: str, done: Callable[[Run
             raise KeyboardInterrupt
 
 
+@contextlib.contextmanager
+def _workers_ignore_ctrl_c() -> Iterator[None]:
+    """Ignore SIGINT while the worker processes start, so that they inherit it: a Ctrl-C on the
+    terminal reaches the whole process group, and stopping the workers is the client's job."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
 def _on_dask(tasks: list[tuple[Run, Path]], fmu_dir: str, done: Callable[[Run, dict], None],
-             scheduler: str | None, workers: int) -> None:
+             scheduler: str | None, workers: int) -> int:
+    """Submit the runs to a local cluster of ``workers`` processes or to ``scheduler``; return the
+    number of workers that served them."""
     import logging
 
     from distributed import Client, LocalCluster, as_completed
@@ -273,14 +294,17 @@ def _on_dask(tasks: list[tuple[Run, Path]], fmu_dir: str, done: Callable[[Run, d
     cluster = None
     try:
         if scheduler is None:
-            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
-                                   dashboard_address="127.0.0.1:0", silence_logs=logging.ERROR)
+            with _workers_ignore_ctrl_c():
+                cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                       host="127.0.0.1", dashboard_address="127.0.0.1:0",
+                                       silence_logs=logging.ERROR)
             client = Client(cluster)
         else:
             client = Client(scheduler, timeout=10)
     except (OSError, TimeoutError) as exc:
         raise SweepError(f"cannot reach the Dask scheduler {scheduler or '(local cluster)'}: {exc}") from None
     try:
+        workers = len(client.scheduler_info().get("workers", {})) or workers
         futures = {
             client.submit(execute_run, run.data, str(folder), fmu_dir, key=f"cosim-run-{run.hash}"): run
             for run, folder in tasks
@@ -298,6 +322,7 @@ def _on_dask(tasks: list[tuple[Run, Path]], fmu_dir: str, done: Callable[[Run, d
         client.close()
         if cluster is not None:
             cluster.close()
+    return workers
 
 
 def run_sweep(
@@ -351,7 +376,7 @@ def run_sweep(
         if in_process:
             _in_process(tasks, fmu_folder, done)
         elif tasks:
-            _on_dask(tasks, fmu_folder, done, scheduler, workers)
+            workers = _on_dask(tasks, fmu_folder, done, scheduler, workers)
     finally:
         bar.close()
         result = SweepResult(sweep, table_rows(sweep, runs, results), out, len(results) - skipped, skipped,

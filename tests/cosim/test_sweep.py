@@ -101,6 +101,14 @@ def test_a_missing_base_is_refused(tmp_path):
         sw.plan(path)
 
 
+def test_two_bases_of_the_same_name_are_refused(tmp_path):
+    (tmp_path / "copy.yaml").write_text(SWITCHING.read_text().replace("extends: _base.yaml",
+                                                                      f"extends: {PAPER / '_base.yaml'}"))
+    path = write(tmp_path, f"name: twins\nbase:\n  - {SWITCHING}\n  - copy.yaml\n")
+    with pytest.raises(SweepError, match=rf"^{path}:2: base: copy.yaml and .* both named 'paper-switching'"):
+        sw.plan(path)
+
+
 def test_the_cli_refuses_a_bad_sweep_with_exit_2_and_one_line(tmp_path, capsys):
     path = write(tmp_path, HEADER + "grid:\n  bench.nope: [1]\n")
     assert cli.main(["sweep", str(path), "--in-process"]) == cli.EXIT_BAD_INPUT
@@ -178,7 +186,8 @@ def test_in_process_grid_writes_one_row_per_run_and_the_plots(tmp_path):
     result = sw.run_sweep(grid_sweep(tmp_path), out, in_process=True, progress=False)
     rows = read_table(out / "sweep.csv")
     assert [r["controller.eps_s"] for r in rows] == ["0.01", "0.02"]
-    assert all(r["status"] == "ok" and float(r["energy"]) > 0 and float(r["mean_abs_error"]) > 0 for r in rows)
+    assert all(r["status"] == "ok" for r in rows)
+    assert all(float(r["energy"]) > 0 and float(r["mean_abs_error"]) > 0 for r in rows)
     assert rows[0]["energy"] != rows[1]["energy"]
     for row in rows:
         folder = out / "runs" / row["hash"]
@@ -196,7 +205,7 @@ def test_a_local_cluster_of_two_workers_gives_the_in_process_numbers(tmp_path):
     assert remote.workers == 2 and remote.ran == 2
     assert len(read_table(tmp_path / "dask" / "sweep.csv")) == 2
     assert (tmp_path / "dask" / "pareto.png").exists() and (tmp_path / "dask" / "spread.png").exists()
-    for a, b in zip(remote.rows, local.rows):
+    for a, b in zip(remote.rows, local.rows, strict=True):
         assert a["status"] == "ok"
         assert {k: a[k] for k in sw.METRICS} == {k: b[k] for k in sw.METRICS}  # bitwise
 
@@ -208,7 +217,8 @@ def test_a_failing_run_is_recorded_and_the_others_go_on(tmp_path):
     path = grid_sweep(tmp_path, extra="  bench.h_max: [5.0e-5, 1.0e-13]\n")
     result = sw.run_sweep(path, tmp_path / "out", in_process=True, progress=False)
     statuses = [(r["controller.eps_s"], r["bench.h_max"], r["status"]) for r in result.rows]
-    assert statuses == [(0.01, 5e-5, "ok"), (0.01, 1e-13, "failed"), (0.02, 5e-5, "ok"), (0.02, 1e-13, "failed")]
+    assert statuses == [(0.01, 5e-5, "ok"), (0.01, 1e-13, "failed"),
+                        (0.02, 5e-5, "ok"), (0.02, 1e-13, "failed")]
     for row in result.rows:
         if row["status"] == "failed":
             assert "cannot split h" in row["error"] and row["energy"] is not None
@@ -243,7 +253,8 @@ def test_resume_skips_the_runs_done_and_retries_failed_ones_only_when_asked(tmp_
 @pytest.mark.fmu
 def test_the_cli_runs_a_sweep_and_exits_1_when_a_run_failed(tmp_path, capsys):
     path = grid_sweep(tmp_path, values="[0.01]", extra="  bench.h_max: [5.0e-5, 1.0e-13]\n")
-    assert cli.main(["sweep", str(path), "--in-process", "--out", str(tmp_path / "out")]) == cli.EXIT_RUN_FAILED
+    argv = ["sweep", str(path), "--in-process", "--out", str(tmp_path / "out")]
+    assert cli.main(argv) == cli.EXIT_RUN_FAILED
     out, err = capsys.readouterr()
     assert "sweep small: 2 runs, 1 ok, 1 failed; 0 skipped" in out and "paper-switching" in out
     assert err.strip() == "cosim sweep: 1 of 2 runs failed (see sweep.csv)"

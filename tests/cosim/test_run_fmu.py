@@ -1,0 +1,92 @@
+"""End-to-end runs on the FMUs: the CLI's outputs, interruption, failure, and the fast path."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from cosim import scenario as sc
+from cosim.recorder import TRACE_COLUMNS
+from cosim.run import default_slaves, run_scenario
+from cosim.slaves import FMUSlave
+
+pytestmark = pytest.mark.fmu
+
+
+def short(path=sc.DEFAULT_SCENARIO, **over) -> sc.Scenario:
+    data = sc.load(path).resolved()
+    data.update({"duration": 1.0, "output": {"plots": False, "trace": False, "every": 1}})
+    data.update(over)
+    return sc.from_data(data)
+
+
+def test_cosim_run_writes_the_promised_files(tmp_path):
+    out = tmp_path / "run"
+    proc = subprocess.run([sys.executable, "-m", "cosim", "run", "--duration", "0.5", "--out", str(out)],
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    assert "paper-switching: ok after 2500 of 2500 steps" in proc.stdout
+    header = (out / "trace.csv").read_text().split("\n", 1)[0]
+    assert tuple(header.split(",")) == TRACE_COLUMNS
+    metrics = json.loads((out / "metrics.json").read_text())
+    for key in ("energy", "mean_abs_error", "std_u", "mean_alpha", "status", "steps", "wall_s"):
+        assert key in metrics
+    assert metrics["status"] == "ok" and metrics["steps"] == 2500
+    rerun = sc.load(out / "scenario.yaml")  # the resolved scenario reruns the same run
+    assert rerun.duration == 0.5 and rerun.controller.type == "switching"
+    for fig in ("fig2_F_ext", "fig3_position", "fig4_error", "fig5_command", "fig6_alpha_zoom", "fig7_overview"):
+        assert (out / f"{fig}.png").stat().st_size > 10_000
+
+
+def test_ctrl_c_keeps_the_trace_and_says_why(tmp_path):
+    out = tmp_path / "run"
+    proc = subprocess.Popen([sys.executable, "-m", "cosim", "run", "--duration", "60", "--out", str(out)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 120
+    while not (out / ".trace.csv.part").exists() and time.time() < deadline:
+        time.sleep(0.1)
+    time.sleep(1.5)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 1
+    assert "interrupted" in err
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["status"] == "interrupted" and 0 < metrics["steps"] < 300_000
+    rows = (out / "trace.csv").read_text().splitlines()
+    assert len(rows) - 1 == metrics["steps"]
+    assert not [p for p in os.listdir(out) if p.endswith(".part")]
+
+
+def test_a_failing_fmu_fails_the_run_with_its_reason(tmp_path):
+    # an end stop far stiffer than the internal RK4 step can integrate, hit at 1 m/s
+    s = short(bench={"k_stop": 1e15, "y_start": 0.0719, "v_start": 1.0})
+    result = run_scenario(s, tmp_path)
+    assert result.status == "failed"
+    assert result.error.startswith("bench: fmi2DoStep failed at t = 0.0002 s")
+    assert "non-finite" in result.error
+    metrics = json.loads((tmp_path / "metrics.json").read_text())
+    assert metrics["status"] == "failed" and metrics["error"] == result.error
+
+
+@pytest.mark.parametrize("order", ["gauss-seidel", "jacobi"])
+def test_fast_path_is_bit_identical_to_plain_fmpy(order):
+    s = short(master={"order": order})
+    fast = run_scenario(s, None)
+    plain = run_scenario(s, None, slaves=default_slaves(s, slave_class=FMUSlave))
+    for c in TRACE_COLUMNS:
+        np.testing.assert_array_equal(fast.trace[c], plain.trace[c], err_msg=c)
+    assert fast.metrics["energy"] == plain.metrics["energy"]
+
+
+def test_load_none_runs_without_the_pid():
+    s = short(load={"kind": "none"}, controller={"type": "linear"})
+    result = run_scenario(s, None)
+    assert result.ok
+    np.testing.assert_array_equal(result.trace["u_load"], 0.0)

@@ -280,45 +280,58 @@ class Master:
     def _loop_native(self, n_steps, bus_list, plans, src, ctrl, observers, progress, stop) -> int:
         """The same macro steps as :meth:`_loop`, the slaves' part done by the C kernel.
 
-        Python keeps the controller and the sources; :class:`~cosim.native.Kernel` gathers the
-        inputs, calls the FMUs in the same order with the same values, writes their outputs on the
-        bus and records each row (bus at ``t_k``, then the inputs given). Observers receive the
-        rows one chunk at a time through ``observe_rows(rows, n_bus)``.
+        Python keeps the controller; :class:`~cosim.native.Kernel` copies the sources onto the
+        bus, gathers the inputs, calls the FMUs in the same order with the same values, writes
+        their outputs on the bus and records each row (bus at ``t_k``, then the inputs given).
+        Only the controller outputs wired to a slave (the command) go onto the C bus each step;
+        the others are written into the recorded rows once per chunk. Observers receive the rows
+        one chunk at a time through ``observe_rows(rows, n_bus)``.
         """
         from .native import Kernel
 
         h, t0 = self.step, self.start_time
         first = [self.signals.index(f"{s.name}.{s.outputs[0]}") for s in self.slaves]
-        kernel = Kernel(self.slaves, plans, first, len(bus_list), h, self.order == "jacobi", CHUNK)
+        kernel = Kernel(self.slaves, plans, first, len(bus_list), h, self.order == "jacobi", CHUNK,
+                        sources=[i for i, _ in src])
         bus = kernel.bus
         bus[:] = bus_list
-        kstep = kernel.step
+        call, context = kernel.call, kernel.context
+        controls: list[ControlOutput] = []
         if ctrl is not None:
             measure = itemgetter(*ctrl.measured)
             c0 = ctrl.outputs[0]
             c1 = c0 + len(ctrl.outputs)
+            wired = sorted({i for plan in plans for i in plan if c0 <= i < c1})
+            if wired != [c0]:
+                raise NotImplementedError("the native loop feeds the slaves with controller.u only")
             control_step = ctrl.controller.step
 
         def hand_over(n_rows: int) -> None:
+            if controls:
+                kernel.rows[:n_rows, c0:c1] = controls[:n_rows]
             for obs in observers:
                 obs.observe_rows(kernel.rows[:n_rows], kernel.n_bus)
+            controls.clear()
 
+        make_reference = Reference._make
+        make_measurement = Measurement._make
         k = 0
         for k0 in range(0, n_steps, CHUNK):
             k1 = min(k0 + CHUNK, n_steps)
             ref_rows = ctrl.reference[:, k0:k1].T.tolist() if ctrl is not None else None
-            src_rows = [(i, v[k0:k1].tolist()) for i, v in src]
+            kernel.load_sources([v for _, v in src], k0, k1)
             for k in range(k0, k1):
                 t = t0 + k * h
-                for i, values in src_rows:
-                    bus[i] = values[k - k0]
                 if ctrl is not None:
-                    bus[c0:c1] = control_step(t, Measurement._make(measure(bus)), Reference._make(ref_rows[k - k0]))
-                if kstep(t, k - k0):
+                    out = control_step(t, make_measurement(measure(bus)), make_reference(ref_rows[k - k0]))
+                    bus[c0] = out[0]
+                    controls.append(out)
+                if call(context, t, k - k0):
+                    controls.pop()
                     hand_over(k - k0)
-                    index, call = kernel.failure()
+                    index, what = kernel.failure()
                     slave = self.slaves[index]
-                    exc = SlaveError(f"{slave.name}: {call} failed at t = {t:.9g} s{slave._last_message()}")
+                    exc = SlaveError(f"{slave.name}: {what} failed at t = {t:.9g} s{slave._last_message()}")
                     exc.steps_done = k  # type: ignore[attr-defined]
                     raise exc
                 if stop["signal"] is not None:

@@ -51,6 +51,10 @@ class _Context(ctypes.Structure):
         ("jacobi", c_int),
         ("rows", POINTER(c_double)),
         ("row_len", c_size_t),
+        ("n_sources", c_size_t),
+        ("source_index", POINTER(c_size_t)),
+        ("source_values", POINTER(c_double)),
+        ("chunk", c_size_t),
         ("failed_slave", c_int),
         ("failed_call", c_int),
     ]
@@ -86,7 +90,8 @@ class Kernel:
 
     CALLS = ("fmi2SetReal", "fmi2DoStep", "fmi2GetReal")
 
-    def __init__(self, slaves, plans, out_first, n_bus: int, h: float, jacobi: bool, block: int) -> None:
+    def __init__(self, slaves, plans, out_first, n_bus: int, h: float, jacobi: bool, block: int,
+                 sources: list[int] = ()) -> None:
         self._lib = library()
         self.slaves = slaves
         self.bus = (c_double * n_bus)()
@@ -107,14 +112,22 @@ class Kernel:
             s.in_vr, s.in_src, s.in_values, s.out_vr = slave._in_vrs, src, values, slave._out_vrs
             self._keep += [src, values]
         self._structs = structs
+        #: Values of the sources for the current chunk, one row per source (see :meth:`load_sources`).
+        self.source_values = np.zeros((len(sources), block))
+        self._source_index = (c_size_t * len(sources))(*sources)
         self._ctx = _Context(structs, len(slaves), self.bus, n_bus, h, int(jacobi),
-                             self.rows.ctypes.data_as(POINTER(c_double)), self.row_len, -1, -1)
-        self._ctx_ref = ctypes.byref(self._ctx)
-        self._call = self._lib.cosim_macro_step
+                             self.rows.ctypes.data_as(POINTER(c_double)), self.row_len,
+                             len(sources), self._source_index,
+                             self.source_values.ctypes.data_as(POINTER(c_double)), block, -1, -1)
+        #: ``call(context, t, row)``: one macro step from ``t`` recording into ``rows[row]``;
+        #: returns 0 or the failing FMI status (then see :meth:`failure`).
+        self.context = ctypes.byref(self._ctx)
+        self.call = self._lib.cosim_macro_step
 
-    def step(self, t: float, row: int) -> int:
-        """One macro step from ``t``, recording into ``rows[row]``; 0 or the failing FMI status."""
-        return self._call(self._ctx_ref, t, row)
+    def load_sources(self, values: list[np.ndarray], k0: int, k1: int) -> None:
+        """Copy the sources' samples ``k0 .. k1-1`` where the kernel reads them."""
+        for i, v in enumerate(values):
+            self.source_values[i, : k1 - k0] = v[k0:k1]
 
     def failure(self) -> tuple[int, str]:
         """The slave index and the FMI call of the last failure."""

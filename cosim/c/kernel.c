@@ -9,7 +9,9 @@
  *   Jacobi:       for each slave: gather, fmi2SetReal, fmi2GetReal (outputs at t_k with direct
  *                 feedthrough); row <- bus; every slave fmi2DoStep; every slave fmi2GetReal.
  *
- * The recorded row is the bus at t_k followed by the inputs given to each slave (flattened).
+ * Before that, each source (a signal given per sample, such as F_ref) is copied from its values
+ * for the current chunk onto the bus. The recorded row is the bus at t_k followed by the inputs
+ * given to each slave (flattened).
  * It returns 0, or the failing FMI status with ctx->failed_slave and ctx->failed_call set.
  */
 #include <stddef.h>
@@ -42,6 +44,10 @@ typedef struct {
     int jacobi;
     double *rows;   /* recorded rows, row_len doubles each */
     size_t row_len; /* n_bus + total number of inputs */
+    size_t n_sources;
+    const size_t *source_index;  /* bus index of each source */
+    const double *source_values; /* n_sources x chunk values, one row per source */
+    size_t chunk;
     int failed_slave;
     int failed_call; /* 0 set, 1 step, 2 get */
 } cosim_context;
@@ -83,6 +89,8 @@ int cosim_macro_step(cosim_context *ctx, double t, size_t row) {
     double *applied = record + ctx->n_bus;
     size_t i;
     int status;
+    for (i = 0; i < ctx->n_sources; i++)
+        ctx->bus[ctx->source_index[i]] = ctx->source_values[i * ctx->chunk + row];
     if (!ctx->jacobi) {
         memcpy(record, ctx->bus, ctx->n_bus * sizeof(double));
         for (i = 0; i < ctx->n_slaves; i++) {

@@ -141,7 +141,7 @@ def cmd_validate(args: argparse.Namespace) -> int:
         raise CliError(f"cosim validate: {path}: no such file")
     try:
         problems = validate_fmu(str(path))
-    except Exception as exc:  # noqa: BLE001 - a broken zip or XML is the user's input
+    except Exception as exc:
         raise CliError(f"cosim validate: {path}: {exc}") from None
     for p in problems:
         print(f"{path}: {p}")
@@ -153,7 +153,7 @@ def cmd_list(args: argparse.Namespace) -> int:
     for path in sc.shipped():
         try:
             s = sc.load(path)
-            print(f"{str(path.relative_to(sc.SCENARIO_ROOT.parent)):<42} {s.controller.type:<11} {s.description}")
+            print(f"{path.relative_to(sc.SCENARIO_ROOT.parent)!s:<42} {s.controller.type:<11} {s.description}")
         except sc.ScenarioError as exc:
             print(f"{path}: invalid: {exc}")
     return EXIT_OK
@@ -193,7 +193,8 @@ def parser() -> argparse.ArgumentParser:
     r = sub.add_parser("run", help="run one scenario (default: the paper's switching run)",
                        description="Run one scenario and write trace.csv, metrics.json, scenario.yaml and "
                                    "the paper's figures into the output folder.")
-    r.add_argument("scenario", nargs="?", help=f"scenario YAML (default: {sc.DEFAULT_SCENARIO.relative_to(sc.SCENARIO_ROOT.parent)})")
+    default = sc.DEFAULT_SCENARIO.relative_to(sc.SCENARIO_ROOT.parent)
+    r.add_argument("scenario", nargs="?", help=f"scenario YAML (default: {default})")
     r.add_argument("--out", help="output folder (default: results/<scenario name>)")
     r.add_argument("--duration", type=float, help="override the simulated time (s)")
     r.set_defaults(func=cmd_run)

@@ -26,9 +26,9 @@ controller), the controller's output and the inputs each slave was given for the
 from __future__ import annotations
 
 import signal
-from operator import itemgetter
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from operator import itemgetter
 from typing import Literal, Protocol
 
 import numpy as np
@@ -180,7 +180,7 @@ class Master:
                 pass
         k = 0
         try:
-            for i, slave in enumerate(self.slaves):
+            for _i, slave in enumerate(self.slaves):
                 slave.setup(t0, parameters.get(slave.name, {}))
                 for j, value in enumerate(slave.get_outputs()):
                     bus[self.signals.index(f"{slave.name}.{slave.outputs[j]}")] = value

@@ -20,6 +20,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
+
 import numpy as np
 
 #: The trace's columns, in file order (issue 4's interface).

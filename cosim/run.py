@@ -159,8 +159,15 @@ def run_scenario(
     controller: Controller | None = None,
     progress: Callable[[int], None] | None = None,
     plots: bool | None = None,
+    keep_trace: bool | None = None,
 ) -> RunResult:
-    """Run ``scenario``; write its results into ``out_dir`` when given (see the module doc)."""
+    """Run ``scenario``; write its results into ``out_dir`` when given (see the module doc).
+
+    ``keep_trace``: keep the recorded trace in memory (``RunResult.trace``) as well as on disk.
+    By default it is kept when figures are drawn or there is no output folder; with
+    ``keep_trace=False`` the trace only streams to ``trace.csv`` and memory stays flat in the
+    run length.
+    """
     out = Path(out_dir) if out_dir is not None else None
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
@@ -168,8 +175,12 @@ def run_scenario(
     bench, pid = slaves or default_slaves(scenario)
     master, y_ref, columns = build_master(scenario, bench, pid, controller)
     part = out / ".trace.csv.part" if out is not None and scenario.output.trace else None
+    draw = plots if plots is not None else scenario.output.plots
+    if keep_trace is None:
+        keep_trace = out is None or draw
     recorder = Recorder(
-        step=scenario.step, columns=columns, reference=y_ref, every=scenario.output.every, csv_path=part
+        step=scenario.step, columns=columns, reference=y_ref, every=scenario.output.every, csv_path=part,
+        keep=keep_trace,
     )
     parameters = {bench.name: dict(scenario.bench)}
     if pid is not None:
@@ -206,7 +217,7 @@ def run_scenario(
             result.files.append(out / "trace.csv")
         _atomic_write(out / "scenario.yaml", scenario.to_yaml())
         result.files.append(out / "scenario.yaml")
-        if plots if plots is not None else scenario.output.plots:
+        if draw and keep_trace:
             from .plots import paper_figures
 
             result.files += paper_figures(result, out)

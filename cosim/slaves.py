@@ -83,7 +83,7 @@ class FMUSlave:
         self._unzipdir: str | None = None
         self.messages: list[str] = []
 
-    def _log(self, component, instanceName, status, category, message):  # noqa: N803 - FMI names
+    def _log(self, component, instanceName, status, category, message):
         text = message.decode(errors="replace") if isinstance(message, bytes) else str(message)
         self.messages.append(text)
         if self._logger is not None:
@@ -156,11 +156,11 @@ class FMUSlave:
         if fmu is not None:
             try:
                 fmu.terminate()
-            except Exception:  # noqa: BLE001, S110 - a failed FMU may refuse terminate; still free it
+            except Exception:
                 pass
             try:
                 fmu.freeInstance()
-            except Exception:  # noqa: BLE001, S110
+            except Exception:
                 pass
         if self._unzipdir is not None:
             shutil.rmtree(self._unzipdir, ignore_errors=True)
@@ -208,7 +208,9 @@ class PythonSlave:
 
     def do_step(self, t: float, h: float) -> None:
         if abs(t - self.time) > 1e-6 * h:
-            raise SlaveError(f"{self.name}: communication point {t:.16g} differs from the slave's time {self.time:.16g}")
+            raise SlaveError(
+                f"{self.name}: communication point {t:.16g} differs from the slave's time {self.time:.16g}"
+            )
         dt = h / self._substeps
         x = self.x
         for _ in range(self._substeps):

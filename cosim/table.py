@@ -48,14 +48,16 @@ def acceptance(m: Mapping[str, Mapping[str, Any]]) -> list[Band]:
     return [
         Band("Mean|e| twisting < switching < linear", None, e["twisting"] < e["switching"] < e["linear"], "ordered"),
         Band("Mean|e| linear / switching", e["linear"] / e["switching"], e["linear"] / e["switching"] >= 10, ">= 10"),
-        Band("Mean|e| switching / twisting", e["switching"] / e["twisting"], e["switching"] / e["twisting"] <= 3, "<= 3"),
+        Band("Mean|e| switching / twisting", e["switching"] / e["twisting"],
+             e["switching"] / e["twisting"] <= 3, "<= 3"),
         Band("Energy linear < switching < twisting", None, E["linear"] < E["switching"] < E["twisting"], "ordered"),
         Band("Std(u) linear < switching < twisting", None, s["linear"] < s["switching"] < s["twisting"], "ordered"),
         Band("energy saving of switching vs twisting", saving, 0.40 <= saving <= 0.80, "40..80 %"),
         Band("Std(u) saving of switching vs twisting", std_saving, 0.20 <= std_saving <= 0.60, "20..60 %"),
         Band("Mean(alpha) switching", a_sw, 0.5 <= a_sw <= 0.85, "0.5..0.85"),
         Band("Mean(alpha) continuous", a_co, 0.2 <= a_co <= 0.6, "0.2..0.6"),
-        Band("Energy continuous <= switching", E["continuous"] / E["switching"], E["continuous"] <= E["switching"], "ratio <= 1"),
+        Band("Energy continuous <= switching", E["continuous"] / E["switching"],
+             E["continuous"] <= E["switching"], "ratio <= 1"),
         Band("Mean|e| continuous <= 2x switching", e["continuous"] / e["switching"],
              e["continuous"] <= 2 * e["switching"], "ratio <= 2"),
     ]

@@ -39,7 +39,8 @@ def variables() -> tuple[Variable, ...]:
         Variable("F_meas", "input", "continuous", 0.0, "N", "measured load force"),
         Variable("u_load", "output", "continuous", None, "V", "load servodistributor command"),
         Variable("e", "local", "continuous", None, "N", "force error F_ref - F_meas"),
-    ) + PID_PARAMETERS
+        *PID_PARAMETERS,
+    )
 
 
 @lru_cache(maxsize=1)

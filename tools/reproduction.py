@@ -131,8 +131,8 @@ def _bands_table(rows: dict[str, dict[str, dict]]) -> list[str]:
            "|---|" + "---|" * (len(names) + 1)]
     for label, by_law in rows.items():
         bands = table.acceptance(by_law)
-        cells = [("%.3g" % b.value if b.value is not None else "ok") if b.holds else
-                 f"**{'%.3g' % b.value if b.value is not None else 'no'}**" for b in bands]
+        shown = [f"{b.value:.3g}" if b.value is not None else ("ok" if b.holds else "no") for b in bands]
+        cells = [text if b.holds else f"**{text}**" for text, b in zip(shown, bands)]
         out.append(f"| {label} | " + " | ".join(cells) + f" | {sum(b.holds for b in bands)}/{len(bands)} |")
     out += ["", "Bands: " + "; ".join(f"B{i + 1} = {n} ({b.wanted})" for i, (n, b) in
                                       enumerate(zip(names, table.acceptance(next(iter(rows.values()))))))]

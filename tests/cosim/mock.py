@@ -17,7 +17,7 @@ def mock_bench(name: str = "bench", fail_at: float | None = None) -> PythonSlave
     """
 
     def derivative(x, u, params):
-        y, v, f_ext = x
+        _y, v, f_ext = x
         return [v, (100.0 * u[0] - f_ext) / MASS, 200.0 * u[1] - f_ext]
 
     def output(x, u, params):

@@ -48,3 +48,22 @@ def test_schema_command_prints_json(capsys):
     assert cli.main(["schema"]) == 0
     schema = json.loads(capsys.readouterr().out)
     assert "controller" in schema["properties"]
+
+
+@pytest.mark.fmu
+def test_build_fmu_and_validate_commands(capsys):
+    assert cli.main(["build-fmu"]) == 0
+    out = capsys.readouterr().out
+    paths = dict(line.split(": ", 1) for line in out.strip().splitlines())
+    assert set(paths) == {"ElectropneumaticBench", "LoadForcePID"}
+    for path in paths.values():
+        assert cli.main(["validate", path]) == 0
+        assert capsys.readouterr().out.strip().endswith("0 problem(s)")
+
+
+def test_validate_reports_a_broken_fmu(tmp_path, capsys):
+    broken = tmp_path / "broken.fmu"
+    broken.write_bytes(b"not a zip")
+    assert cli.main(["validate", str(broken)]) == 2
+    err = capsys.readouterr().err
+    assert "broken.fmu" in err and len(err.strip().splitlines()) == 1

@@ -32,7 +32,7 @@ def run_mock(tmp_path=None, **over):
 
 @pytest.mark.parametrize("order, lag", [("gauss-seidel", 0), ("jacobi", 1)])
 def test_bench_sees_pid_output_after_its_step_under_gauss_seidel_and_before_under_jacobi(order, lag):
-    result, pid, _ = run_mock(master={"order": order})
+    result, _pid, _ = run_mock(master={"order": order})
     # The counting PID outputs how many steps it has done; in step k the bench gets k+1 (GS) or k (Jacobi).
     k = np.arange(result.trace["time"].size)
     np.testing.assert_array_equal(result.trace["u_load"], k + 1 - lag)
@@ -40,7 +40,7 @@ def test_bench_sees_pid_output_after_its_step_under_gauss_seidel_and_before_unde
 
 
 def test_time_is_an_integer_step_counter_times_the_step():
-    result, pid, ctrl = run_mock(duration=1.0, step=1e-4)
+    _result, pid, ctrl = run_mock(duration=1.0, step=1e-4)
     k = np.arange(10_000)
     assert pid.times == (k * 1e-4).tolist()  # exact: k*h, never a float sum
     assert [t for t, _ in ctrl.calls] == (k * 1e-4).tolist()
@@ -64,7 +64,8 @@ def test_metrics_use_every_step_whatever_the_recording_rate(tmp_path):
     u = full.trace["u"]
     assert full.metrics["energy"] == pytest.approx(np.sum(u**2) * 1e-3, rel=1e-12)
     assert full.metrics["std_u"] == pytest.approx(np.std(u), rel=1e-9)
-    assert full.metrics["mean_abs_error"] == pytest.approx(np.mean(np.abs(full.trace["y"] - full.trace["y_ref"])), rel=1e-12)
+    mean_abs_e = np.mean(np.abs(full.trace["y"] - full.trace["y_ref"]))
+    assert full.metrics["mean_abs_error"] == pytest.approx(mean_abs_e, rel=1e-12)
 
 
 def test_outputs_written_and_trace_at_full_precision(tmp_path):
@@ -98,7 +99,7 @@ def test_unconnected_input_and_unknown_signal_are_refused():
     with pytest.raises(ValueError, match=r"bench\.u is not connected"):
         master.run(1)
     master.connect("nowhere.u", "bench.u")
-    with pytest.raises(ValueError, match="no signal 'nowhere.u'"):
+    with pytest.raises(ValueError, match=r"no signal 'nowhere\.u'"):
         master.run(1)
 
 

@@ -159,14 +159,13 @@ def run_scenario(
     controller: Controller | None = None,
     progress: Callable[[int], None] | None = None,
     plots: bool | None = None,
-    keep_trace: bool | None = None,
+    keep_trace: bool = True,
 ) -> RunResult:
     """Run ``scenario``; write its results into ``out_dir`` when given (see the module doc).
 
-    ``keep_trace``: keep the recorded trace in memory (``RunResult.trace``) as well as on disk.
-    By default it is kept when figures are drawn or there is no output folder; with
-    ``keep_trace=False`` the trace only streams to ``trace.csv`` and memory stays flat in the
-    run length.
+    ``keep_trace``: keep the recorded trace in memory (``RunResult.trace``) as well as on disk
+    (the default). With ``keep_trace=False`` and an output folder, the trace only streams to
+    ``trace.csv``: memory stays flat in the run length, and no figures are drawn.
     """
     out = Path(out_dir) if out_dir is not None else None
     if out is not None:
@@ -176,8 +175,7 @@ def run_scenario(
     master, y_ref, columns = build_master(scenario, bench, pid, controller)
     part = out / ".trace.csv.part" if out is not None and scenario.output.trace else None
     draw = plots if plots is not None else scenario.output.plots
-    if keep_trace is None:
-        keep_trace = out is None or draw
+    keep_trace = keep_trace is not False or out is None
     recorder = Recorder(
         step=scenario.step, columns=columns, reference=y_ref, every=scenario.output.every, csv_path=part,
         keep=keep_trace,

@@ -6,11 +6,12 @@ import math
 
 import numpy as np
 import pytest
-from controller_mock_plant import A_M, B_MAX, B_MIN, simulate
 
 from controller.laws import Continuous, Linear, Switching, Twisting, homogeneous_omega, sign, signed_power
 from controller.theorem import check_conditions, omega_of
 from fmu_plant import physics
+
+from .controller_mock_plant import A_M, B_MAX, B_MIN, simulate
 
 K1, K2 = 3000.0, 1500.0
 

@@ -36,8 +36,9 @@ def test_the_comparison_catches_a_change_of_behaviour():
     assert golden.compare(ref, metrics, folder) == []
     shifted = {k: v.copy() for k, v in ref.items()}
     window = (shifted["time"] > 30) & (shifted["time"] < 31)
-    shifted["y"][window] += 1e-3  # a 1 mm excursion for one second
-    shifted["u"][window] *= 1.5  # chattering 50 % stronger
+    shifted["y"][window] += 1e-3  # a 1 mm excursion for one second, at rest
+    moving = (shifted["time"] > 50) & (shifted["time"] < 51)
+    shifted["u"][moving] *= 1.5  # chattering 50 % stronger, in motion
     problems = golden.compare(shifted, {**metrics, "energy": metrics["energy"] * 1.01}, folder)
     assert any(p.startswith("y:") for p in problems)
     assert any(p.startswith("u:") for p in problems)

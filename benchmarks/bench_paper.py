@@ -68,6 +68,7 @@ def child_fmpy(duration: float) -> dict:
     from fmpy.fmi2 import FMU2Slave
 
     from controller.base import Measurement, Reference
+    from cosim.recorder import CHUNK, MetricSums
     from cosim.run import load_reference, make_controller, position_reference
     from fmu_plant.build import build_all
 
@@ -114,7 +115,11 @@ def child_fmpy(duration: float) -> dict:
         rows.append((t, y, c.u, c.alpha, F_ext, u_load))
         y, v, a, p_P, p_N, F_ext = bench.getReal(out_vr)
     table = np.array(rows)
-    energy = float(np.dot(table[:, 2], table[:, 2]) * h)
+    sums = MetricSums()  # summed chunk by chunk as the recorder does, so equal runs give equal bits
+    for k0 in range(0, len(rows), CHUNK):
+        block = table[k0:k0 + CHUNK]
+        sums.add(np.ascontiguousarray(block[:, 2]), np.zeros(len(block)), np.ascontiguousarray(block[:, 3]))
+    energy = sums.metrics(h)["energy"]
     wall = time.perf_counter() - t0
     for fmu in (bench, pid):
         fmu.terminate()

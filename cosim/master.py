@@ -291,7 +291,7 @@ class Master:
 
         h, t0 = self.step, self.start_time
         first = [self.signals.index(f"{s.name}.{s.outputs[0]}") for s in self.slaves]
-        kernel = Kernel(self.slaves, plans, first, len(bus_list), h, self.order == "jacobi", CHUNK,
+        kernel = Kernel(self.slaves, plans, first, len(bus_list), t0, h, self.order == "jacobi", CHUNK,
                         sources=[i for i, _ in src])
         bus = kernel.bus
         bus[:] = bus_list
@@ -319,14 +319,14 @@ class Master:
         for k0 in range(0, n_steps, CHUNK):
             k1 = min(k0 + CHUNK, n_steps)
             ref_rows = ctrl.reference[:, k0:k1].T.tolist() if ctrl is not None else None
-            kernel.load_sources([v for _, v in src], k0, k1)
+            kernel.load_chunk([v for _, v in src], k0, k1)
             for k in range(k0, k1):
                 t = t0 + k * h
                 if ctrl is not None:
                     out = control_step(t, make_measurement(measure(bus)), make_reference(ref_rows[k - k0]))
                     bus[c0] = out[0]
                     controls.append(out)
-                if call(context, t, k - k0):
+                if call(context, k - k0):
                     controls.pop()
                     hand_over(k - k0)
                     index, what = kernel.failure()

@@ -47,7 +47,9 @@ class _Context(ctypes.Structure):
         ("n_slaves", c_size_t),
         ("bus", POINTER(c_double)),
         ("n_bus", c_size_t),
+        ("t0", c_double),
         ("h", c_double),
+        ("k0", c_size_t),
         ("jacobi", c_int),
         ("rows", POINTER(c_double)),
         ("row_len", c_size_t),
@@ -80,7 +82,7 @@ def library(build_dir: str = "build/native") -> ctypes.CDLL:
                 raise BuildError(f"compiling the stepping kernel failed: {first}")
             os.replace(tmp, target)
     lib = ctypes.CDLL(str(target))
-    lib.cosim_macro_step.argtypes = (POINTER(_Context), c_double, c_size_t)
+    lib.cosim_macro_step.argtypes = (POINTER(_Context), c_size_t)
     lib.cosim_macro_step.restype = c_int
     return lib
 
@@ -90,7 +92,7 @@ class Kernel:
 
     CALLS = ("fmi2SetReal", "fmi2DoStep", "fmi2GetReal")
 
-    def __init__(self, slaves, plans, out_first, n_bus: int, h: float, jacobi: bool, block: int,
+    def __init__(self, slaves, plans, out_first, n_bus: int, t0: float, h: float, jacobi: bool, block: int,
                  sources: list[int] = ()) -> None:
         self._lib = library()
         self.slaves = slaves
@@ -115,17 +117,18 @@ class Kernel:
         #: Values of the sources for the current chunk, one row per source (see :meth:`load_sources`).
         self.source_values = np.zeros((len(sources), block))
         self._source_index = (c_size_t * len(sources))(*sources)
-        self._ctx = _Context(structs, len(slaves), self.bus, n_bus, h, int(jacobi),
+        self._ctx = _Context(structs, len(slaves), self.bus, n_bus, t0, h, 0, int(jacobi),
                              self.rows.ctypes.data_as(POINTER(c_double)), self.row_len,
                              len(sources), self._source_index,
                              self.source_values.ctypes.data_as(POINTER(c_double)), block, -1, -1)
-        #: ``call(context, t, row)``: one macro step from ``t`` recording into ``rows[row]``;
-        #: returns 0 or the failing FMI status (then see :meth:`failure`).
+        #: ``call(context, row)``: macro step ``k0 + row`` from ``t = t0 + (k0 + row)*h``, recorded
+        #: into ``rows[row]``; returns 0 or the failing FMI status (then see :meth:`failure`).
         self.context = ctypes.byref(self._ctx)
         self.call = self._lib.cosim_macro_step
 
-    def load_sources(self, values: list[np.ndarray], k0: int, k1: int) -> None:
-        """Copy the sources' samples ``k0 .. k1-1`` where the kernel reads them."""
+    def load_chunk(self, values: list[np.ndarray], k0: int, k1: int) -> None:
+        """Start the chunk of steps ``k0 .. k1-1``: copy the sources' samples where the kernel reads them."""
+        self._ctx.k0 = k0
         for i, v in enumerate(values):
             self.source_values[i, : k1 - k0] = v[k0:k1]
 

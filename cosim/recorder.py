@@ -51,20 +51,21 @@ class TraceWriter:
         self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="trace-writer")
         self._pending: list = []
 
-    def _write(self, table: np.ndarray) -> None:
+    def _write(self, columns: list[np.ndarray]) -> None:
         import pyarrow as pa
         import pyarrow.csv as pa_csv
 
-        arrow = pa.table({c: table[:, i] for i, c in enumerate(self.columns)})
+        arrow = pa.table(dict(zip(self.columns, columns)))  # contiguous columns: wrapped, not copied
         pa_csv.write_csv(arrow, self._file, pa_csv.WriteOptions(include_header=False))
 
     #: Chunks queued at most; past that, append waits, so memory stays flat if the disk is slow.
     MAX_PENDING = 4
 
-    def append(self, table: np.ndarray) -> None:
+    def append(self, columns: list[np.ndarray]) -> None:
+        """Queue one chunk, given as one contiguous array per column."""
         while self._pending and (self._pending[0].done() or len(self._pending) >= self.MAX_PENDING):
             self._pending.pop(0).result()  # waits if needed; re-raises a writing error now
-        self._pending.append(self._pool.submit(self._write, table))
+        self._pending.append(self._pool.submit(self._write, columns))
 
     def close(self) -> None:
         self._pool.shutdown(wait=True)
@@ -184,11 +185,11 @@ class Recorder:
         cols["e"] = cols["y"] - cols["y_ref"]
         self.sums.add(cols["u"], cols["e"], cols["alpha"])
         keep = (k % self.every) == 0
-        table = np.column_stack([cols[c][keep] for c in TRACE_COLUMNS])
+        kept = [cols[c] if self.every == 1 else cols[c][keep] for c in TRACE_COLUMNS]
         if self.keep:
-            self._chunks.append(table)
+            self._chunks.append(np.column_stack(kept))
         if self._writer is not None:
-            self._writer.append(table)
+            self._writer.append(kept)
         self._k0 += n
 
     def close(self) -> None:

@@ -1,7 +1,8 @@
 /* One macro step of FMU slaves on a bus of doubles: the per-step part of cosim.master, in C.
  *
- * The Python master computes the controller's command and the sources at t_k, writes them on the
- * bus, then calls cosim_macro_step(). This function does exactly what Master._loop does for FMU
+ * The Python master computes the controller's command at t_k, writes it on the bus, then calls
+ * cosim_macro_step(ctx, row) for step k = k0 + row, at t_k = t0 + k*h (the same IEEE operations
+ * as the Python master's, so the same bits). This function does exactly what Master._loop does for FMU
  * slaves, in the same order and with the same values, so its results are bit-identical:
  *
  *   Gauss-Seidel: row <- bus (the bus at t_k); for each slave in order: gather its inputs from
@@ -40,7 +41,9 @@ typedef struct {
     size_t n_slaves;
     double *bus;
     size_t n_bus;
+    double t0;
     double h;
+    size_t k0; /* the step of row 0 of the current chunk */
     int jacobi;
     double *rows;   /* recorded rows, row_len doubles each */
     size_t row_len; /* n_bus + total number of inputs */
@@ -84,7 +87,8 @@ static int step(cosim_context *ctx, size_t i, double t) {
     return status > FMI2_WARNING ? fail(ctx, i, 1, status) : 0;
 }
 
-int cosim_macro_step(cosim_context *ctx, double t, size_t row) {
+int cosim_macro_step(cosim_context *ctx, size_t row) {
+    double t = ctx->t0 + (double)(ctx->k0 + row) * ctx->h;
     double *record = ctx->rows + row * ctx->row_len;
     double *applied = record + ctx->n_bus;
     size_t i;

@@ -36,6 +36,7 @@ import numpy as np
 from controller.base import Controller, ControlOutput, Measurement, Reference
 
 from .recorder import CHUNK
+from .reference import Chunks, as_chunks
 from .slaves import Slave, SlaveError
 
 Order = Literal["gauss-seidel", "jacobi"]
@@ -55,7 +56,7 @@ class Interrupted(RuntimeError):
 class _ControllerBlock:
     controller: Controller
     measured: list[int]  # bus indices of y, v, a, p_P, p_N
-    reference: np.ndarray  # (4, N): y_ref and its derivatives at t_k
+    reference: Chunks  # (4, n) per chunk: y_ref and its derivatives at t_k
     outputs: list[int]  # bus indices of controller.u, sigma, ...
 
 
@@ -70,7 +71,7 @@ class Master:
     slaves: list[Slave] = field(default_factory=list)
     signals: list[str] = field(default_factory=list)
     _connections: list[tuple[str, str]] = field(default_factory=list)
-    _sources: dict[str, np.ndarray] = field(default_factory=dict)
+    _sources: dict[str, Chunks] = field(default_factory=dict)
     _controller: _ControllerBlock | None = None
     _controller_cfg: tuple[Controller, str, Callable[[int], np.ndarray] | np.ndarray] | None = None
 
@@ -87,15 +88,17 @@ class Master:
         self.slaves.append(slave)
         self.signals += [f"{slave.name}.{o}" for o in slave.outputs]
 
-    def add_source(self, name: str, values: np.ndarray) -> None:
-        """A signal given at every sample ``t_k`` (``values[k]``), for example ``F_ref``."""
-        self._sources[name] = np.asarray(values, dtype=float)
+    def add_source(self, name: str, values: np.ndarray | Chunks) -> None:
+        """A signal given at every sample ``t_k``, for example ``F_ref``: an array (``values[k]``)
+        or a function ``values(k0, k1)`` giving samples ``k0 .. k1-1`` (computed chunk by chunk)."""
+        self._sources[name] = as_chunks(values)
         self.signals.append(name)
 
-    def set_controller(self, controller: Controller, plant: str, reference: np.ndarray) -> None:
+    def set_controller(self, controller: Controller, plant: str, reference: np.ndarray | Chunks) -> None:
         """Sample ``controller`` every step on ``plant``'s outputs y, v, a, p_P, p_N.
 
-        ``reference`` has shape ``(4, N)``: ``y_ref`` and its first three derivatives at ``t_k``.
+        ``reference``: ``y_ref`` and its first three derivatives at ``t_k``, an array of shape
+        ``(4, N)`` or a function ``reference(k0, k1)`` giving shape ``(4, k1 - k0)``.
         Its outputs are on the bus as ``controller.u``, ``controller.sigma``, ...
         """
         self._controller_cfg = (controller, plant, reference)
@@ -152,9 +155,9 @@ class Master:
         h, t0 = self.step, self.start_time
         bus = [0.0] * len(self.signals)
         src = [(self._index(n, "source"), v) for n, v in self._sources.items()]
-        for _, v in src:
-            if v.shape[0] < n_steps:
-                raise ValueError(f"a source has {v.shape[0]} samples for {n_steps} steps")
+        for name, v in self._sources.items():
+            if v(n_steps - 1, n_steps).shape[-1] != 1:
+                raise ValueError(f"the source {name!r} has fewer than {n_steps} samples")
         ctrl = None
         if self._controller_cfg is not None:
             controller, plant, reference = self._controller_cfg
@@ -162,8 +165,8 @@ class Master:
                 raise ValueError(f"the controller samples at Ts = {controller.Ts} s, the master steps at {h} s")
             measured = [self._index(f"{plant}.{n}", "controller") for n in Measurement._fields]
             outputs = [self._index(f"controller.{n}", "controller") for n in ControlOutput._fields]
-            ctrl = _ControllerBlock(controller, measured, np.asarray(reference, dtype=float), outputs)
-            if ctrl.reference.shape[1] < n_steps:
+            ctrl = _ControllerBlock(controller, measured, as_chunks(reference), outputs)
+            if ctrl.reference(n_steps - 1, n_steps).shape[-1] != 1:
                 raise ValueError("the reference is shorter than the run")
             controller.reset()
 
@@ -231,8 +234,8 @@ class Master:
         try:
             for k0 in range(0, n_steps, chunk):
                 k1 = min(k0 + chunk, n_steps)
-                ref_rows = ctrl.reference[:, k0:k1].T.tolist() if ctrl is not None else None
-                src_rows = [(i, v[k0:k1].tolist()) for i, v in src]
+                ref_rows = ctrl.reference(k0, k1).T.tolist() if ctrl is not None else None
+                src_rows = [(i, v(k0, k1).tolist()) for i, v in src]
                 for k in range(k0, k1):
                     t = t0 + k * h
                     for i, values in src_rows:
@@ -318,8 +321,8 @@ class Master:
         k = 0
         for k0 in range(0, n_steps, CHUNK):
             k1 = min(k0 + CHUNK, n_steps)
-            ref_rows = ctrl.reference[:, k0:k1].T.tolist() if ctrl is not None else None
-            kernel.load_chunk([v for _, v in src], k0, k1)
+            ref_rows = ctrl.reference(k0, k1).T.tolist() if ctrl is not None else None
+            kernel.load_chunk([v(k0, k1) for _, v in src], k0, k1)
             for k in range(k0, k1):
                 t = t0 + k * h
                 if ctrl is not None:

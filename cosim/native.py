@@ -127,10 +127,10 @@ class Kernel:
         self.call = self._lib.cosim_macro_step
 
     def load_chunk(self, values: list[np.ndarray], k0: int, k1: int) -> None:
-        """Start the chunk of steps ``k0 .. k1-1``: copy the sources' samples where the kernel reads them."""
+        """Start the chunk of steps ``k0 .. k1-1``; ``values`` are the sources' samples for it."""
         self._ctx.k0 = k0
         for i, v in enumerate(values):
-            self.source_values[i, : k1 - k0] = v[k0:k1]
+            self.source_values[i, : k1 - k0] = v
 
     def failure(self) -> tuple[int, str]:
         """The slave index and the FMI call of the last failure."""

@@ -23,6 +23,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .reference import Chunks, as_chunks
+
 #: The trace's columns, in file order (issue 4's interface).
 TRACE_COLUMNS = (
     "time", "y_ref", "y", "e", "u", "alpha", "sigma", "sigma_dot", "F_ref", "F_ext",
@@ -135,7 +137,7 @@ class Recorder:
 
     step: float
     columns: dict[str, tuple[str, int]]
-    reference: np.ndarray  # (4, N)
+    reference: np.ndarray | Chunks  # y_ref and its derivatives: (4, N), or (4, n) per chunk
     every: int = 1
     csv_path: Path | None = None
     keep: bool = True
@@ -177,7 +179,7 @@ class Recorder:
     def _fold(self, bus: np.ndarray, applied: np.ndarray) -> None:
         n = bus.shape[0]
         k = np.arange(self._k0, self._k0 + n)
-        ref = self.reference[:, self._k0:self._k0 + n]
+        ref = as_chunks(self.reference)(self._k0, self._k0 + n)
         cols: dict[str, np.ndarray] = {"time": k * self.step}
         for name, (kind, i) in self.columns.items():
             column = {"bus": bus, "applied": applied}[kind][:, i] if kind != "ref" else ref[i]

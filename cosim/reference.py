@@ -15,6 +15,7 @@ References are evaluated for a whole run at once on the sample times ``t_k = k*h
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -81,3 +82,29 @@ def sine_reference(amplitude: float, frequency: float, phase: float = 0.0, offse
 def constant_reference(value: float) -> PiecewiseSine:
     """A constant for all ``t >= 0``."""
     return PiecewiseSine((SineSegment(0.0, np.inf, offset=value),))
+
+
+Chunks = Callable[[int, int], np.ndarray]
+"""Samples ``k0 .. k1-1`` of a signal given per sample: ``f(k0, k1)`` returns them as an array."""
+
+
+def sampled(signal: PiecewiseSine, step: float, order: int) -> Chunks:
+    """The signal (and ``order`` derivatives) at ``t_k = k*step``, computed chunk by chunk.
+
+    Evaluating one chunk at a time keeps memory flat in the run length; the values are the same,
+    element by element, as evaluating the whole run at once.
+    """
+
+    def chunk(k0: int, k1: int) -> np.ndarray:
+        values = signal.evaluate(np.arange(k0, k1) * step, order)
+        return values[0] if order == 0 else values
+
+    return chunk
+
+
+def as_chunks(values: np.ndarray | Chunks) -> Chunks:
+    """Chunks of a signal given as an array (samples along the last axis) or as chunks already."""
+    if callable(values):
+        return values
+    array = np.asarray(values, dtype=float)
+    return lambda k0, k1: array[..., k0:k1]

@@ -50,28 +50,32 @@ class RunResult:
         return self.status == "ok"
 
 
+def position_signal(scenario: Scenario) -> refs.PiecewiseSine:
+    """The scenario's ``y_ref`` as a signal."""
+    cfg = scenario.reference
+    if cfg.kind == "paper":
+        return refs.paper_position_reference(scenario.duration)
+    if cfg.kind == "sine":
+        return refs.sine_reference(cfg.amplitude, cfg.frequency, cfg.phase, cfg.offset)
+    return refs.constant_reference(cfg.offset)
+
+
+def load_signal(scenario: Scenario) -> refs.PiecewiseSine:
+    """The scenario's ``F_ref`` as a signal (0 when the load is ``none``)."""
+    cfg = scenario.load
+    if cfg.kind == "sine":
+        return refs.sine_reference(cfg.amplitude, cfg.frequency, cfg.phase, cfg.offset)
+    return refs.constant_reference(cfg.offset if cfg.kind == "constant" else 0.0)
+
+
 def position_reference(scenario: Scenario) -> np.ndarray:
     """``y_ref`` and its first three derivatives at every sample, shape ``(4, N)``."""
-    cfg = scenario.reference
-    t = np.arange(scenario.n_steps) * scenario.step
-    if cfg.kind == "paper":
-        sig = refs.paper_position_reference(scenario.duration)
-    elif cfg.kind == "sine":
-        sig = refs.sine_reference(cfg.amplitude, cfg.frequency, cfg.phase, cfg.offset)
-    else:
-        sig = refs.constant_reference(cfg.offset)
-    return sig.evaluate(t, order=3)
+    return position_signal(scenario).evaluate(np.arange(scenario.n_steps) * scenario.step, order=3)
 
 
 def load_reference(scenario: Scenario) -> np.ndarray:
     """``F_ref`` at every sample (N)."""
-    cfg = scenario.load
-    t = np.arange(scenario.n_steps) * scenario.step
-    if cfg.kind == "sine":
-        return refs.sine_reference(cfg.amplitude, cfg.frequency, cfg.phase, cfg.offset).evaluate(t, 0)[0]
-    if cfg.kind == "constant":
-        return np.full(t.shape, cfg.offset)
-    return np.zeros(t.shape)
+    return load_signal(scenario).evaluate(np.arange(scenario.n_steps) * scenario.step, 0)[0]
 
 
 def make_controller(scenario: Scenario) -> Controller:
@@ -110,11 +114,12 @@ def default_slaves(
 
 def build_master(
     scenario: Scenario, bench: Slave, pid: Slave | None, controller: Controller
-) -> tuple[Master, np.ndarray, dict[str, tuple[str, int]]]:
+) -> tuple[Master, refs.Chunks, dict[str, tuple[str, int]]]:
     """Wire the system of SPEC 5: controller -> bench.u, F_ref/F_ext -> PID -> bench.u_load."""
     master = Master(step=scenario.step, order=scenario.master.order)
-    y_ref = position_reference(scenario)
-    F_ref = load_reference(scenario)
+    # Evaluated chunk by chunk as the run goes, so memory is flat in the run length.
+    y_ref = refs.sampled(position_signal(scenario), scenario.step, order=3)
+    F_ref = refs.sampled(load_signal(scenario), scenario.step, order=0)
     if pid is not None:
         master.add_slave(pid)
     master.add_slave(bench)
@@ -127,7 +132,7 @@ def build_master(
         master.connect(f"{pid.name}.u_load", f"{bench.name}.u_load")
         applied_u_load = 2 + 1  # pid takes (F_ref, F_meas), then the bench (u, u_load)
     else:
-        master.add_source("zero", np.zeros(scenario.n_steps))
+        master.add_source("zero", refs.sampled(refs.constant_reference(0.0), scenario.step, order=0))
         master.connect("zero", f"{bench.name}.u_load")
         applied_u_load = 1
     sig = master.signals.index

@@ -226,8 +226,23 @@ class Scenario(_Strict):
 
     def resolved(self) -> dict[str, Any]:
         """The scenario as plain data with every default filled in and no ``extends``."""
+        from controller.factory import CONTROLLER_DEFAULTS, EPS_DEFAULTS
+
         data = self.model_dump(mode="json")
         data.pop("extends", None)
+        ctrl = data["controller"]
+        if ctrl["type"] in EPS_DEFAULTS:  # a paper law: its gains, explicit; the others dropped
+            applies = {"k1", "k2", "lam", "u_max"}
+            applies |= {"eps_s", "eps_sd"} if ctrl["type"] in ("switching", "continuous") else set()
+            applies |= {"k_alpha"} if ctrl["type"] == "continuous" else set()
+            defaults = {**CONTROLLER_DEFAULTS, **EPS_DEFAULTS[ctrl["type"]]}
+            for key in ("k1", "k2", "lam", "eps_s", "eps_sd", "k_alpha", "u_max"):
+                if key not in applies:
+                    ctrl.pop(key)
+                elif ctrl[key] is None:
+                    ctrl[key] = defaults[key]
+            if not ctrl["params"]:
+                ctrl.pop("params")
         names = {v: k for k, v in ph.FLOW_MODELS.items()}
         if "flow_model" in data["bench"]:
             data["bench"]["flow_model"] = names[int(data["bench"]["flow_model"])]

@@ -88,7 +88,7 @@ def _run(job: tuple[str, dict, str | None, bool, float | None]) -> dict:
 
 
 def _theorem(s: sc.Scenario, result, ref) -> str:
-    from controller.factory import DEFAULTS
+    from controller.factory import CONTROLLER_DEFAULTS as DEFAULTS
     from controller.theorem import estimate_bounds
     from fmu_plant import physics
 

@@ -77,7 +77,7 @@ def test_outputs_written_and_trace_at_full_precision(tmp_path):
     metrics = json.loads((tmp_path / "metrics.json").read_text())
     assert metrics["status"] == "ok" and metrics["steps"] == 500
     rerun = sc.load(tmp_path / "scenario.yaml")
-    assert rerun == small_scenario()
+    assert rerun.resolved() == small_scenario().resolved()
     assert not list(tmp_path.glob(".*part"))
 
 

@@ -22,7 +22,8 @@ def write(tmp_path, name, text):
 def test_every_shipped_scenario_is_valid_and_its_resolved_form_reruns_the_same(path, tmp_path):
     s = sc.load(path)
     again = write(tmp_path, "resolved.yaml", s.to_yaml())
-    assert sc.load(again) == s.model_copy(update={"extends": None})
+    assert sc.load(again).resolved() == s.resolved()
+    assert None not in s.resolved()["controller"].values()  # every gain that applies is explicit
 
 
 @pytest.mark.parametrize(

@@ -39,7 +39,8 @@ class TraceWriter:
 
     Formatting floats at full precision is the costly part of a trace (about 14 us a row with
     ``numpy.savetxt``); pyarrow's CSV writer formats each float as its shortest round-trip
-    decimal in C++ and releases the GIL, so on a second core the writing overlaps the run.
+    decimal in C++ and, writing to its own file object, releases the GIL, so on a second core the
+    writing overlaps the run.
     Chunks are written in order by one thread; :meth:`close` waits for them and re-raises a
     writing error.
     """
@@ -47,8 +48,11 @@ class TraceWriter:
     def __init__(self, path: Path, columns: tuple[str, ...]) -> None:
         from concurrent.futures import ThreadPoolExecutor
 
+        import pyarrow as pa
+
         self.columns = columns
-        self._file = open(path, "wb")  # noqa: SIM115 - closed in close()
+        # A native file: pyarrow writes it without taking the GIL (a Python file object would).
+        self._file = pa.OSFile(str(path), "wb")
         self._file.write((",".join(columns) + "\n").encode("ascii"))
         self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="trace-writer")
         self._pending: list = []

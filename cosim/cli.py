@@ -44,6 +44,17 @@ def _progress(total: int, label: str):
     return update, bar.close
 
 
+def _with_duration(scenario: sc.Scenario, duration: float | None) -> sc.Scenario:
+    if duration is None:
+        return scenario
+    if not duration > 0:
+        raise CliError(f"cosim: --duration: must be > 0 (got {duration})")
+    try:
+        return sc.from_data({**scenario.resolved(), "duration": duration}, source="--duration")
+    except sc.ScenarioError as exc:
+        raise CliError(f"cosim: {exc}") from None
+
+
 def _load(path: str | None) -> tuple[sc.Scenario, Path]:
     source = Path(path) if path else sc.DEFAULT_SCENARIO
     return sc.load(source), source
@@ -76,8 +87,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     from .run import run_scenario
 
     scenario, _ = _load(args.scenario)
-    if args.duration is not None:
-        scenario = sc.from_data({**scenario.resolved(), "duration": args.duration})
+    scenario = _with_duration(scenario, args.duration)
     out = Path(args.out) if args.out else Path("results") / scenario.name
     _build_fmus()
     update, close = _progress(scenario.n_steps, scenario.name)
@@ -106,9 +116,7 @@ def cmd_table(args: argparse.Namespace) -> int:
         path = folder / f"{prefix}{law}.yaml"
         if not path.exists():
             raise CliError(f"cosim table: {path}: no such scenario")
-        scenario = sc.load(path)
-        if args.duration is not None:
-            scenario = sc.from_data({**scenario.resolved(), "duration": args.duration})
+        scenario = _with_duration(sc.load(path), args.duration)
         update, close = _progress(scenario.n_steps, scenario.name)
         try:
             result = run_scenario(scenario, out / scenario.name, progress=update)
@@ -118,7 +126,12 @@ def cmd_table(args: argparse.Namespace) -> int:
         if not result.ok:
             failed.append(f"{scenario.name}: {result.error}")
         metrics[law] = result.metrics
-    files = table.write(metrics, out, "Table I (nominal bench)" if args.nominal else "Table I")
+    note = ""
+    if args.duration is not None and args.duration != 60.0:
+        note = (f"Note: runs of {args.duration:g} s; the paper's columns and the bands are for 60 s runs "
+                "and are not comparable with these.")
+        print(f"cosim table: {note}", file=sys.stderr)
+    files = table.write(metrics, out, "Table I (nominal bench)" if args.nominal else "Table I", note)
     print(files[0].read_text())
     print(f"written: {', '.join(str(f) for f in files)}", file=sys.stderr)
     if failed:
@@ -247,6 +260,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("cosim: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # `cosim list | head`: the reader left; say nothing more
+        import os
+
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return EXIT_OK
 
 
 if __name__ == "__main__":

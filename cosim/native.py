@@ -5,7 +5,7 @@
 (a ctypes array of doubles shared with Python) and records the row. The kernel makes the same FMI
 calls with the same values as :meth:`cosim.master.Master._loop`, so results are bit-identical;
 it removes the Python work between those calls. It is built with the machine's C compiler on
-first use, cached by the hash of its source, under ``build/native/``.
+first use, cached by the hash of its source, under ``build/native/`` of the project.
 """
 
 from __future__ import annotations
@@ -63,13 +63,13 @@ class _Context(ctypes.Structure):
 
 
 @lru_cache(maxsize=1)
-def library(build_dir: str = "build/native") -> ctypes.CDLL:
-    """Compile (once, cached by content hash) and load the kernel."""
-    from fmu_plant.build import BuildError, compiler_version, find_compiler
+def library() -> ctypes.CDLL:
+    """Compile (once, cached by content hash, under ``native/`` of the build root) and load the kernel."""
+    from fmu_plant.build import BuildError, build_root, compiler_version, find_compiler
 
     cc = find_compiler()
     digest = hashlib.sha256(SOURCE.read_bytes() + " ".join(FLAGS).encode() + compiler_version(cc).encode())
-    folder = Path(build_dir) / digest.hexdigest()[:16]
+    folder = build_root() / "native" / digest.hexdigest()[:16]
     target = folder / "libcosim_kernel.so"
     folder.mkdir(parents=True, exist_ok=True)
     with open(folder / ".lock", "w") as lock:

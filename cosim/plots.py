@@ -84,9 +84,10 @@ def paper_figures(result: RunResult, out: Path) -> list[Path]:
     files.append(_save(fig, out / "fig6_alpha_zoom.png"))
 
     fig, axes = _axes(4, 2.0)
-    axes[0].plot(t, tr["y_ref"], "r:", lw=1.2)
-    axes[0].plot(t, tr["y"], "b-", lw=0.8)
+    axes[0].plot(t, tr["y_ref"], "r:", lw=1.2, label="y_ref")
+    axes[0].plot(t, tr["y"], "b-", lw=0.8, label="y")
     axes[0].set_ylabel("y (m)")
+    axes[0].legend(loc="upper right")
     axes[1].plot(t, tr["e"], "b-", lw=0.6)
     axes[1].set_ylabel("e_y (m)")
     axes[2].plot(t, tr["u"], "b-", lw=0.3)

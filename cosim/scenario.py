@@ -345,7 +345,10 @@ def _read(path: Path, where: Where, chain: tuple[Path, ...] = ()) -> dict[str, A
     for base_name in bases:  # later bases override earlier ones, the file itself overrides all
         base_path = (path.parent / base_name).resolve()
         if not base_path.exists():
-            raise ScenarioError(f"{source}:{line}: extends: no such file {base_name!r}")
+            raise ScenarioError(
+                f"{source}:{line}: extends: no such file {base_name!r} (looked for {base_path}; "
+                "paths are relative to the scenario file)"
+            )
         base = _read(base_path, where, (*chain, path.resolve()))
         for key in ("name", "description", "extends"):
             base.pop(key, None)
@@ -358,8 +361,8 @@ def _locate(where: Where, loc: tuple[Any, ...], fallback: str) -> str:
     path = tuple(str(p) for p in loc)
     while path and path not in where:
         path = path[:-1]
-    source, line = where.get(path, (fallback, 1))
-    return f"{source}:{line}"
+    source, line = where.get(path, (fallback, None))
+    return source if line is None else f"{source}:{line}"
 
 
 def from_data(data: dict[str, Any], where: Where | None = None, source: str = "<scenario>") -> Scenario:

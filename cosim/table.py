@@ -79,15 +79,27 @@ def table_rows(m: Mapping[str, Mapping[str, Any]]) -> list[list[str]]:
     return rows
 
 
-def markdown(m: Mapping[str, Mapping[str, Any]], title: str = "Table I") -> str:
-    rows = table_rows(m)
-    out = [f"## {title}: simulation beside the paper", "", "| " + " | ".join(rows[0]) + " |",
+def _cell(text: str) -> str:
+    return text.replace("|", "\\|")  # a literal pipe would split the Markdown cell
+
+
+def _band_value(b: Band) -> str:
+    if b.value is None:
+        return "-"
+    if b.wanted.endswith("%"):
+        return f"{100 * b.value:.1f} %"
+    return f"{b.value:.4g}"
+
+
+def markdown(m: Mapping[str, Mapping[str, Any]], title: str = "Table I", note: str = "") -> str:
+    rows = [[_cell(c) for c in r] for r in table_rows(m)]
+    out = [f"## {title}: simulation beside the paper", "", *([note, ""] if note else []),
+           "| " + " | ".join(rows[0]) + " |",
            "|" + "---|" * len(rows[0])]
     out += ["| " + " | ".join(r) + " |" for r in rows[1:]]
     out += ["", "### Acceptance bands (SPEC 8)", "", "| band | value | wanted | holds |", "|---|---|---|---|"]
     for b in acceptance(m):
-        value = "-" if b.value is None else f"{b.value:.3g}"
-        out.append(f"| {b.name} | {value} | {b.wanted} | {'yes' if b.holds else '**no**'} |")
+        out.append(f"| {_cell(b.name)} | {_band_value(b)} | {b.wanted} | {'yes' if b.holds else '**no**'} |")
     return "\n".join(out) + "\n"
 
 
@@ -103,10 +115,10 @@ def csv_text(m: Mapping[str, Mapping[str, Any]]) -> str:
     return buf.getvalue()
 
 
-def write(m: Mapping[str, Mapping[str, Any]], out: Path, title: str = "Table I") -> list[Path]:
+def write(m: Mapping[str, Mapping[str, Any]], out: Path, title: str = "Table I", note: str = "") -> list[Path]:
     out.mkdir(parents=True, exist_ok=True)
     files = []
-    for name, text in (("table.md", markdown(m, title)), ("table.csv", csv_text(m))):
+    for name, text in (("table.md", markdown(m, title, note)), ("table.csv", csv_text(m))):
         tmp = out / f".{name}.part"
         tmp.write_text(text, encoding="utf-8")
         os.replace(tmp, out / name)

@@ -182,13 +182,24 @@ def _build_in(model_id: str, cc: str, work: Path, fmu: Path) -> None:
     write_zip(fmu, root)
 
 
-def build_all(out_dir: str | Path = "build/fmus", force: bool = False) -> dict[str, Path]:
-    """Build ``ElectropneumaticBench.fmu`` and ``LoadForcePID.fmu`` into ``out_dir``.
+def build_root() -> Path:
+    """Where builds go: ``build/`` of the source checkout this package runs from, or, for an
+    installed (non-editable) package, ``$XDG_CACHE_HOME/pneumatic-cosim`` (``~/.cache/...``)."""
+    checkout = PACKAGE_DIR.parent
+    if (checkout / "pyproject.toml").exists():
+        return checkout / "build"
+    cache = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache"))
+    return cache / "pneumatic-cosim"
+
+
+def build_all(out_dir: str | Path | None = None, force: bool = False) -> dict[str, Path]:
+    """Build ``ElectropneumaticBench.fmu`` and ``LoadForcePID.fmu`` into ``out_dir``
+    (default: ``fmus/`` under :func:`build_root`, whatever the current directory).
 
     Returns ``{model_identifier: path}``. Reuses an FMU whose content hash is unchanged unless
     ``force``. Raises :class:`BuildError` (one-line message) when no C compiler is found or a
     compilation fails.
     """
-    out = Path(out_dir)
+    out = Path(out_dir) if out_dir is not None else build_root() / "fmus"
     out.mkdir(parents=True, exist_ok=True)
     return {model_id: build_fmu(model_id, out, force) for model_id in MODELS}

@@ -67,3 +67,25 @@ def test_validate_reports_a_broken_fmu(tmp_path, capsys):
     assert cli.main(["validate", str(broken)]) == 2
     err = capsys.readouterr().err
     assert "broken.fmu" in err and len(err.strip().splitlines()) == 1
+
+
+def test_duration_must_be_positive(capsys):
+    assert cli.main(["run", "--duration", "-1"]) == 2
+    assert capsys.readouterr().err.strip() == "cosim: --duration: must be > 0 (got -1.0)"
+
+
+def test_list_into_a_closed_pipe_exits_quietly():
+    proc = subprocess.run(f"{sys.executable} -m cosim list | head -1", shell=True, capture_output=True, text=True)
+    assert proc.returncode == 0
+    assert "Traceback" not in proc.stderr and "BrokenPipe" not in proc.stderr
+
+
+def test_table_markdown_escapes_pipes_and_shows_savings_in_percent():
+    from cosim import table
+
+    m = {law: dict(values) for law, values in table.PAPER_TABLE.items()}
+    text = table.markdown(m)
+    for line in text.splitlines():
+        if line.startswith("| Mean"):
+            assert "(\\|e_y\\|)" in line or "Mean\\|e\\|" in line or "Mean(alpha)" in line
+    assert "| energy saving of switching vs twisting | 60.2 % | 40..80 % | yes |" in text

@@ -57,7 +57,6 @@ TOLERANCES: dict[str, Band] = {
     "p_P_load": Band(0.01, 3),
     "p_N_load": Band(0.01, 3),
     "u": Band(0.05, 25),  # chattering: envelope over 0.5 s
-    "u_eff": Band(0.05, 25),
     "alpha": Band(0.05, 25),
     "sigma_dot": Band(0.05, 25),
     "a": Band(0.05, 25),

@@ -190,7 +190,8 @@ class Master:
             loop = self._loop_native if self.uses_native(observers) else self._loop
             k = loop(n_steps, bus, plans, src, ctrl, observers, progress, stop)
         except SlaveError as exc:
-            exc.steps_done = k  # type: ignore[attr-defined]
+            if not hasattr(exc, "steps_done"):  # failed in setup, before any step
+                exc.steps_done = 0  # type: ignore[attr-defined]
             raise
         finally:
             for sig, handler in previous.items():
@@ -221,7 +222,13 @@ class Master:
         stepping = []
         for slave, plan in zip(self.slaves, plans):
             first = self.signals.index(f"{slave.name}.{slave.outputs[0]}")
-            gather = itemgetter(*plan) if len(plan) > 1 else (lambda b, i=plan[0]: (b[i],))
+            if len(plan) > 1:
+                gather = itemgetter(*plan)
+            elif plan:
+                gather = lambda b, i=plan[0]: (b[i],)  # noqa: E731 - itemgetter of one index returns no tuple
+            else:
+                gather = lambda b: ()  # noqa: E731
+
             stepping.append((slave, gather, first, first + len(slave.outputs)))
         if ctrl is not None:
             measure = itemgetter(*ctrl.measured)
@@ -330,7 +337,8 @@ class Master:
                     bus[c0] = out[0]
                     controls.append(out)
                 if call(context, k - k0):
-                    controls.pop()
+                    if ctrl is not None:
+                        controls.pop()
                     hand_over(k - k0)
                     index, what = kernel.failure()
                     slave = self.slaves[index]

@@ -28,7 +28,7 @@ from .reference import Chunks, as_chunks
 #: The trace's columns, in file order (issue 4's interface).
 TRACE_COLUMNS = (
     "time", "y_ref", "y", "e", "u", "alpha", "sigma", "sigma_dot", "F_ref", "F_ext",
-    "p_P", "p_N", "p_P_load", "p_N_load", "u_load", "v", "v_hat", "a", "a_hat", "u_eff",
+    "p_P", "p_N", "p_P_load", "p_N_load", "u_load", "v", "v_hat", "a", "a_hat",
 )
 
 CHUNK = 10_000

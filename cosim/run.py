@@ -30,7 +30,7 @@ from .recorder import Recorder
 from .scenario import Scenario, ScenarioError
 from .slaves import DirectFMUSlave, FMUSlave, Slave, SlaveError
 
-BENCH_OUTPUTS = ("y", "v", "a", "p_P", "p_N", "p_P_load", "p_N_load", "F_ext", "u_eff")
+BENCH_OUTPUTS = ("y", "v", "a", "p_P", "p_N", "p_P_load", "p_N_load", "F_ext")
 
 
 @dataclass
@@ -143,7 +143,7 @@ def build_master(
     }
     for name in ControlOutput._fields:
         columns[name] = ("bus", sig(f"controller.{name}"))
-    for name in ("y", "F_ext", "p_P", "p_N", "p_P_load", "p_N_load", "v", "a", "u_eff"):
+    for name in ("y", "F_ext", "p_P", "p_N", "p_P_load", "p_N_load", "v", "a"):
         columns[name] = ("bus", sig(f"{bench.name}.{name}"))
     assert set(Measurement._fields) <= set(BENCH_OUTPUTS)
     return master, y_ref, columns
@@ -199,8 +199,15 @@ def run_scenario(
         status, error, steps = "interrupted", str(exc), getattr(exc, "steps_done", recorder.steps)
     except SlaveError as exc:
         status, error, steps = "failed", str(exc), getattr(exc, "steps_done", recorder.steps)
+    except Exception as exc:
+        status, error, steps = "failed", f"{type(exc).__name__}: {exc}", recorder.steps
     wall = time.perf_counter() - wall0
-    recorder.close()
+    try:
+        recorder.close()
+    except Exception as exc:
+        status = "failed"
+        error = f"{error}; " if error else ""
+        error += f"writing the trace failed: {type(exc).__name__}: {exc}"
     metrics: dict[str, Any] = {
         **recorder.sums.metrics(scenario.step),
         "status": status,

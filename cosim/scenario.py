@@ -36,7 +36,8 @@ class ScenarioError(ValueError):
 
 
 class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    # strict: no bool or text turned into a number (YAML reads `off` as false); no NaN or infinity.
+    model_config = ConfigDict(extra="forbid", frozen=True, strict=True, allow_inf_nan=False)
 
 
 PositiveFloat = Annotated[float, Field(gt=0)]
@@ -213,7 +214,9 @@ class Scenario(_Strict):
     @model_validator(mode="after")
     def _steps(self) -> Scenario:
         n = self.duration / self.step
-        if abs(n - round(n)) > 1e-6 * max(n, 1.0):
+        if not math.isfinite(n) or n > 1e10:
+            raise ValueError(f"duration/step = {n:g} steps is not a run this tool can make")
+        if abs(n - round(n)) > 1e-6:
             raise ValueError(f"duration ({self.duration}) must be a whole number of steps ({self.step})")
         if round(n) < 1:
             raise ValueError("duration must hold at least one step")
@@ -325,6 +328,8 @@ def _read(path: Path, where: Where, chain: tuple[Path, ...] = ()) -> dict[str, A
         text = path.read_text(encoding="utf-8")
     except OSError as exc:
         raise ScenarioError(f"{source}: cannot read the scenario: {exc.strerror}") from None
+    except UnicodeDecodeError as exc:
+        raise ScenarioError(f"{source}: not a UTF-8 text file (byte {exc.start})") from None
     node = _compose(text, source)
     if node is None:
         raise ScenarioError(f"{source}:1: the file is empty")
@@ -365,14 +370,25 @@ def _locate(where: Where, loc: tuple[Any, ...], fallback: str) -> str:
     return source if line is None else f"{source}:{line}"
 
 
+_UNION_TAGS = {"float", "int", "str", "bool", "none"}
+
+
+def _clean_loc(loc: tuple[Any, ...]) -> tuple[str, ...]:
+    """The key path of a pydantic error, without the tags it adds for the members of a union
+    (``float``, ``list[str]``, ``function-after[...]``)."""
+    return tuple(str(p) for p in loc if str(p) not in _UNION_TAGS and "[" not in str(p))
+
+
 def from_data(data: dict[str, Any], where: Where | None = None, source: str = "<scenario>") -> Scenario:
     """Validate plain data into a :class:`Scenario`; errors name the key path (and line, if known)."""
     where = where or {}
     try:
         return Scenario.model_validate(data)
     except ValidationError as exc:
-        err = exc.errors()[0]
-        loc = tuple(str(p) for p in err["loc"])
+        errors = exc.errors()
+        err = errors[0]
+        loc = _clean_loc(err["loc"])
+        others = {_clean_loc(e["loc"]) for e in errors} - {loc}
         message = err["msg"].removeprefix("Value error, ")
         if err["type"] == "extra_forbidden":
             message = "unknown key"
@@ -383,7 +399,7 @@ def from_data(data: dict[str, Any], where: Where | None = None, source: str = "<
             if head.strip().isidentifier():
                 loc, message = (*loc, head.strip()), rest.strip()
         key = ".".join(loc) if loc else "(top level)"
-        more = f" (and {len(exc.errors()) - 1} more problem(s))" if len(exc.errors()) > 1 else ""
+        more = f" (and {len(others)} more problem(s))" if others else ""
         raise ScenarioError(f"{_locate(where, loc, source)}: {key}: {message}{more}") from None
 
 

@@ -23,7 +23,7 @@ def mock_bench(name: str = "bench", fail_at: float | None = None) -> PythonSlave
     def output(x, u, params):
         y, v, f_ext = x
         a = (100.0 * u[0] - f_ext) / MASS
-        return [y, v, a, 5e5, 5e5, 5e5, 5e5, f_ext, u[0]]
+        return [y, v, a, 5e5, 5e5, 5e5, 5e5, f_ext]
 
     slave = PythonSlave(name, ("u", "u_load"), BENCH_OUTPUTS, [0.0, 0.0, 0.0], derivative, output)
     if fail_at is not None:

@@ -108,3 +108,45 @@ def test_two_runs_are_bit_identical():
     b, _, _ = run_mock()
     for c in TRACE_COLUMNS:
         np.testing.assert_array_equal(a.trace[c], b.trace[c])
+
+
+class RaisingController(PDController):
+    """A user controller with a bug: it raises at step 200."""
+
+    def step(self, t, measured, reference):
+        if len(self.calls) == 200:
+            raise ZeroDivisionError("division by zero in the user's law")
+        return super().step(t, measured, reference)
+
+
+def test_a_controller_that_raises_fails_the_run_and_keeps_the_trace(tmp_path):
+    scen = small_scenario()
+    result = run_scenario(scen, tmp_path, slaves=(mock_bench(), CountingPID()), controller=RaisingController(scen.step))
+    assert result.status == "failed"
+    assert result.error == "ZeroDivisionError: division by zero in the user's law"
+    metrics = json.loads((tmp_path / "metrics.json").read_text())
+    assert metrics["status"] == "failed" and metrics["steps"] == 200
+    assert len((tmp_path / "trace.csv").read_text().splitlines()) - 1 == 200
+
+
+def test_steps_done_of_a_failure_counts_the_completed_steps():
+    from cosim.slaves import SlaveError
+
+    master = Master(step=1e-3)
+    bench = mock_bench(fail_at=0.0105)
+    master.add_slave(bench)
+    master.add_source("u", np.zeros(100))
+    master.connect("u", "bench.u")
+    master.connect("u", "bench.u_load")
+    with pytest.raises(SlaveError) as info:
+        master.run(100)
+    assert info.value.steps_done == 11
+
+
+def test_a_slave_without_inputs_steps():
+    from cosim.slaves import PythonSlave
+
+    clock = PythonSlave("clock", (), ("t",), [0.0], lambda x, u, p: [1.0], lambda x, u, p: [x[0]])
+    master = Master(step=0.1)
+    master.add_slave(clock)
+    assert master.run(10) == 10

@@ -45,6 +45,14 @@ def test_every_shipped_scenario_is_valid_and_its_resolved_form_reruns_the_same(p
         ("description: no name\n", ":1: name:", "required key missing"),
         ("name: x\nname: y\n", ":2: name:", "duplicate key"),
         ("name: x\nbench: [1, 2\n", ":3:", "not valid YAML"),
+        ("name: x\nduration: .inf\n", ":2: duration:", "finite"),
+        ("name: x\nreference:\n  kind: sine\n  amplitude: .nan\n", ":4: reference.amplitude:", "finite"),
+        ("name: x\ncontroller:\n  k1: .inf\n", ":3: controller.k1:", "finite"),
+        ("name: x\nbench:\n  M: true\n", ":3: bench.M:", "number"),
+        ("name: x\ncontroller:\n  k1: '3000'\n", ":3: controller.k1:", "valid number"),
+        ("name: x\nreference:\n  amplitude: off\n", ":3: reference.amplitude:", "valid number"),
+        ("name: x\noutput:\n  plots: 'yes'\n", ":3: output.plots:", "valid boolean"),
+        ("name: x\nduration: 100.00009\n", ":1:", "whole number of steps"),
     ],
 )
 def test_bad_scenarios_are_refused_with_file_line_and_key_path(tmp_path, body, where, message):
@@ -90,3 +98,10 @@ def test_json_schema_accepts_resolved_scenarios_and_rejects_unknown_keys():
         jsonschema.validate({"name": "x", "controller": {"gain": 1}}, schema)
     with pytest.raises(jsonschema.ValidationError):
         jsonschema.validate({"name": "x", "step": -1}, schema)
+
+
+def test_a_file_that_is_not_text_is_refused_in_one_line(tmp_path):
+    path = tmp_path / "binary.yaml"
+    path.write_bytes(b"name: x\n\xff\xfe\n")
+    with pytest.raises(sc.ScenarioError, match=r"binary\.yaml: not a UTF-8 text file"):
+        sc.load(path)

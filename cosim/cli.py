@@ -10,6 +10,7 @@ from pathlib import Path
 from . import scenario as sc
 
 EXIT_OK, EXIT_RUN_FAILED, EXIT_BAD_INPUT, EXIT_BUILD = 0, 1, 2, 3
+EXIT_INTERRUPTED = 130  # the shell's code for a process stopped by SIGINT
 
 DESCRIPTION = """\
 Co-simulation of the perturbed electropneumatic bench of Tahoumi, Plestan, Ghanes and Barbot:
@@ -98,7 +99,9 @@ def cmd_run(args: argparse.Namespace) -> int:
     print(_summary(result))
     if not result.ok:
         print(f"cosim: {scenario.name}: {result.status}: {result.error}", file=sys.stderr)
-        return EXIT_RUN_FAILED
+        return EXIT_INTERRUPTED if result.status == "interrupted" else EXIT_RUN_FAILED
+    if "plot_error" in result.metrics:
+        print(f"cosim: {scenario.name}: the figures failed: {result.metrics['plot_error']}", file=sys.stderr)
     return EXIT_OK
 
 

@@ -202,7 +202,9 @@ class Master:
 
     def uses_native(self, observers: Sequence[Observer] = ()) -> bool:
         """Whether :meth:`run` takes the C kernel: asked for, every slave a
-        :class:`~cosim.slaves.DirectFMUSlave`, every observer able to take blocks of rows."""
+        :class:`~cosim.slaves.DirectFMUSlave`, every observer able to take blocks of rows, and no
+        slave fed by a controller output other than ``controller.u``. Otherwise the Python loop,
+        which does the same steps, runs."""
         from .slaves import DirectFMUSlave
 
         return (
@@ -210,6 +212,7 @@ class Master:
             and bool(self.slaves)
             and all(isinstance(s, DirectFMUSlave) for s in self.slaves)
             and all(hasattr(o, "observe_rows") for o in observers)
+            and all(src == "controller.u" or not src.startswith("controller.") for src, _ in self._connections)
         )
 
     def _loop(self, n_steps, bus, plans, src, ctrl, observers, progress, stop) -> int:
@@ -311,9 +314,6 @@ class Master:
             measure = itemgetter(*ctrl.measured)
             c0 = ctrl.outputs[0]
             c1 = c0 + len(ctrl.outputs)
-            wired = sorted({i for plan in plans for i in plan if c0 <= i < c1})
-            if wired != [c0]:
-                raise NotImplementedError("the native loop feeds the slaves with controller.u only")
             control_step = ctrl.controller.step
 
         def hand_over(n_rows: int) -> None:

@@ -181,7 +181,7 @@ def run_scenario(
     controller = controller or make_controller(scenario)
     bench, pid = slaves or default_slaves(scenario)
     master, y_ref, columns = build_master(scenario, bench, pid, controller)
-    part = out / ".trace.csv.part" if out is not None and scenario.output.trace else None
+    part = out / f".trace.csv.{os.getpid()}.part" if out is not None and scenario.output.trace else None
     draw = plots if plots is not None else scenario.output.plots
     keep_trace = keep_trace is not False or out is None
     recorder = Recorder(
@@ -228,12 +228,18 @@ def run_scenario(
         if part is not None:
             os.replace(part, out / "trace.csv")
             result.files.append(out / "trace.csv")
+        elif (out / "trace.csv").exists():
+            (out / "trace.csv").unlink()  # an older run's trace would not match these metrics
         _atomic_write(out / "scenario.yaml", scenario.to_yaml())
         result.files.append(out / "scenario.yaml")
+        _atomic_write(out / "metrics.json", json.dumps(metrics, indent=2, allow_nan=False) + "\n")
+        result.files.append(out / "metrics.json")
         if draw and keep_trace:
             from .plots import paper_figures
 
-            result.files += paper_figures(result, out)
-        _atomic_write(out / "metrics.json", json.dumps(metrics, indent=2, allow_nan=False) + "\n")
-        result.files.append(out / "metrics.json")
+            try:
+                result.files += paper_figures(result, out)
+            except Exception as exc:  # the run and its numbers stand without figures
+                metrics["plot_error"] = f"{type(exc).__name__}: {exc}"
+                _atomic_write(out / "metrics.json", json.dumps(metrics, indent=2, allow_nan=False) + "\n")
     return result

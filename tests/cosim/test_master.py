@@ -150,3 +150,11 @@ def test_a_slave_without_inputs_steps():
     master = Master(step=0.1)
     master.add_slave(clock)
     assert master.run(10) == 10
+
+
+def test_a_stale_trace_is_removed_when_a_rerun_records_none(tmp_path):
+    run_mock(tmp_path)
+    assert (tmp_path / "trace.csv").exists()
+    run_mock(tmp_path, output={"trace": False, "plots": False})
+    assert not (tmp_path / "trace.csv").exists()
+    assert json.loads((tmp_path / "metrics.json").read_text())["status"] == "ok"

@@ -50,12 +50,12 @@ def test_ctrl_c_keeps_the_trace_and_says_why(tmp_path):
     proc = subprocess.Popen([sys.executable, "-m", "cosim", "run", "--duration", "60", "--out", str(out)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.time() + 120
-    while not (out / ".trace.csv.part").exists() and time.time() < deadline:
+    while not list(out.glob(".trace.csv.*part")) and time.time() < deadline:
         time.sleep(0.1)
     time.sleep(1.5)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=120)
-    assert proc.returncode == 1
+    assert proc.returncode == 130
     assert "interrupted" in err
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["status"] == "interrupted" and 0 < metrics["steps"] < 300_000

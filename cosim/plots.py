@@ -25,6 +25,15 @@ if TYPE_CHECKING:
 
 ZOOM = (22.5, 23.0)
 
+#: Figs. 2-5: file name, y label, title, and the signals drawn (name, style, line width);
+#: a reference is dotted red, the simulated signal solid blue.
+SIGNAL_FIGURES = (
+    ("fig2_F_ext", "force (N)", "Perturbation F_ext", (("F_ref", "r:", 1.0), ("F_ext", "b-", 0.8))),
+    ("fig3_position", "position (m)", "Position", (("y_ref", "r:", 1.2), ("y", "b-", 0.8))),
+    ("fig4_error", "e_y (m)", "Tracking error", (("e", "b-", 0.6),)),
+    ("fig5_command", "u (V)", "Command", (("u", "b-", 0.3),)),
+)
+
 
 def _save(fig, path: Path) -> Path:
     tmp = path.with_name(f".{path.name}.part")
@@ -50,29 +59,14 @@ def paper_figures(result: RunResult, out: Path) -> list[Path]:
     title = f"{result.scenario.name} ({result.scenario.controller.type})"
     files = []
 
-    fig, (ax,) = _axes()
-    ax.plot(t, tr["F_ref"], "r:", lw=1, label="F_ref")
-    ax.plot(t, tr["F_ext"], "b-", lw=0.8, label="F_ext")
-    ax.set(xlabel="time (s)", ylabel="force (N)", title=f"Perturbation F_ext - {title}")
-    ax.legend(loc="upper right")
-    files.append(_save(fig, out / "fig2_F_ext.png"))
-
-    fig, (ax,) = _axes()
-    ax.plot(t, tr["y_ref"], "r:", lw=1.2, label="y_ref")
-    ax.plot(t, tr["y"], "b-", lw=0.8, label="y")
-    ax.set(xlabel="time (s)", ylabel="position (m)", title=f"Position - {title}")
-    ax.legend(loc="upper right")
-    files.append(_save(fig, out / "fig3_position.png"))
-
-    fig, (ax,) = _axes()
-    ax.plot(t, tr["e"], "b-", lw=0.6)
-    ax.set(xlabel="time (s)", ylabel="e_y (m)", title=f"Tracking error - {title}")
-    files.append(_save(fig, out / "fig4_error.png"))
-
-    fig, (ax,) = _axes()
-    ax.plot(t, tr["u"], "b-", lw=0.3)
-    ax.set(xlabel="time (s)", ylabel="u (V)", title=f"Command - {title}")
-    files.append(_save(fig, out / "fig5_command.png"))
+    for name, ylabel, heading, lines in SIGNAL_FIGURES:
+        fig, (ax,) = _axes()
+        for signal, style, width in lines:
+            ax.plot(t, tr[signal], style, lw=width, label=signal)
+        ax.set(xlabel="time (s)", ylabel=ylabel, title=f"{heading} - {title}")
+        if len(lines) > 1:
+            ax.legend(loc="upper right")
+        files.append(_save(fig, out / f"{name}.png"))
 
     fig, (ax,) = _axes()
     zoom = (t >= ZOOM[0]) & (t <= ZOOM[1])

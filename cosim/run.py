@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from controller.base import Controller, ControlOutput, Measurement
+from controller.base import Controller, ControlOutput
 
 from . import reference as refs
 from .master import Interrupted, Master
@@ -145,7 +145,6 @@ def build_master(
         columns[name] = ("bus", sig(f"controller.{name}"))
     for name in ("y", "F_ext", "p_P", "p_N", "p_P_load", "p_N_load", "v", "a"):
         columns[name] = ("bus", sig(f"{bench.name}.{name}"))
-    assert set(Measurement._fields) <= set(BENCH_OUTPUTS)
     return master, y_ref, columns
 
 
@@ -194,13 +193,13 @@ def run_scenario(
     status, error = "ok", None
     wall0 = time.perf_counter()
     try:
-        steps = master.run(scenario.n_steps, parameters, observers=[recorder], progress=progress)
+        master.run(scenario.n_steps, parameters, observers=[recorder], progress=progress)
     except Interrupted as exc:
-        status, error, steps = "interrupted", str(exc), getattr(exc, "steps_done", recorder.steps)
+        status, error = "interrupted", str(exc)
     except SlaveError as exc:
-        status, error, steps = "failed", str(exc), getattr(exc, "steps_done", recorder.steps)
-    except Exception as exc:
-        status, error, steps = "failed", f"{type(exc).__name__}: {exc}", recorder.steps
+        status, error = "failed", str(exc)
+    except Exception as exc:  # a user controller's bug or the disk: keep what was computed, say why
+        status, error = "failed", f"{type(exc).__name__}: {exc}"
     wall = time.perf_counter() - wall0
     try:
         recorder.close()
@@ -221,7 +220,6 @@ def run_scenario(
         "scenario": scenario.name,
         "python": platform.python_version(),
     }
-    del steps
     metrics = {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in metrics.items()}
     result = RunResult(scenario, recorder.trace(), metrics, status, error, out)
     if out is not None:
@@ -243,3 +241,25 @@ def run_scenario(
                 metrics["plot_error"] = f"{type(exc).__name__}: {exc}"
                 _atomic_write(out / "metrics.json", json.dumps(metrics, indent=2, allow_nan=False) + "\n")
     return result
+
+
+def theorem_bounds(result: RunResult, t_from: float = 1.0):
+    """Theorem 1's inputs along a run: ``(estimate, k1, k2, eps_s, eps_sd)``.
+
+    ``estimate`` is :func:`controller.theorem.estimate_bounds` on the run's trace (which must be
+    kept in memory at every step), with the run's bench parameters, its law's gains and the
+    reference's exact derivatives. A law without bands (twisting, linear) is checked with the
+    switching law's bands, the paper's (0.01, 0.9).
+    """
+    from controller.factory import EPS_DEFAULTS
+    from controller.theorem import estimate_bounds
+    from fmu_plant import physics
+
+    s = result.scenario
+    ref = position_reference(s)[:, : result.trace["time"].size]
+    trace = {**result.trace, "t": result.trace["time"], "dy_ref": ref[1], "ddy_ref": ref[2], "dddy_ref": ref[3]}
+    params = {**physics.bench_defaults(), "flow_model": physics.FLOW_MODELS["iso6358"], **s.bench}
+    params["flow_model"] = int(params["flow_model"])
+    c = {**EPS_DEFAULTS["switching"], **s.resolved()["controller"]}
+    est = estimate_bounds(trace, params, lam=c["lam"], k1=c["k1"], k2=c["k2"], t_from=t_from)
+    return est, c["k1"], c["k2"], c["eps_s"], c["eps_sd"]

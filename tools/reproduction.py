@@ -75,7 +75,7 @@ def _scenario(path: Path, change: dict) -> sc.Scenario:
 def _run(job: tuple[str, dict, str | None, bool, float | None]) -> dict:
     global DURATION
     path, change, out, theorem, DURATION = job
-    from cosim.run import position_reference, run_scenario
+    from cosim.run import run_scenario
 
     s = _scenario(Path(path), change)
     if out is None:
@@ -83,23 +83,14 @@ def _run(job: tuple[str, dict, str | None, bool, float | None]) -> dict:
     result = run_scenario(s, out)
     metrics = {k: result.metrics[k] for k in ("energy", "mean_abs_error", "std_u", "mean_alpha", "status", "wall_s")}
     if theorem:
-        metrics["theorem"] = _theorem(s, result, position_reference(s))
+        metrics["theorem"] = _theorem(result)
     return metrics
 
 
-def _theorem(s: sc.Scenario, result, ref) -> str:
-    from controller.factory import CONTROLLER_DEFAULTS as DEFAULTS
-    from controller.theorem import estimate_bounds
-    from fmu_plant import physics
+def _theorem(result) -> str:
+    from cosim.run import theorem_bounds
 
-    trace = dict(result.trace)
-    trace.update(t=trace["time"], dy_ref=ref[1], ddy_ref=ref[2], dddy_ref=ref[3])
-    params = {**physics.bench_defaults(), **s.bench}
-    params["flow_model"] = int(params.get("flow_model", physics.FLOW_MODELS["iso6358"]))
-    c = s.controller
-    k1, k2 = c.k1 or DEFAULTS["k1"], c.k2 or DEFAULTS["k2"]
-    est = estimate_bounds(trace, params, lam=c.lam or DEFAULTS["lam"], k1=k1, k2=k2, t_from=1.0)
-    eps_s, eps_sd = c.eps_s or 0.01, c.eps_sd or 0.9
+    est, k1, k2, eps_s, eps_sd = theorem_bounds(result, t_from=1.0)
     lines = [f"Observed after 1 s: max |sigma| = {est.observed_sigma_max:.4g} m/s, "
              f"max |sigma_dot| = {est.observed_sigma_dot_max:.4g} m/s^2", ""]
     for label, stats in (("all samples", est.all_samples), ("velocity reversals excluded", est.excluding_reversals)):

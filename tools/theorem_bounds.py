@@ -20,10 +20,8 @@ sys.path.insert(0, str(ROOT))
 
 
 def main() -> None:
-    from controller.theorem import estimate_bounds
     from cosim import scenario as sc
-    from cosim.run import position_reference, run_scenario
-    from fmu_plant import physics
+    from cosim.run import run_scenario, theorem_bounds
 
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("scenario", nargs="?", default=str(sc.DEFAULT_SCENARIO))
@@ -39,18 +37,12 @@ def main() -> None:
     data.update(duration=args.duration, output={"every": 1, "plots": False, "trace": False})
     s = sc.from_data(data)
     result = run_scenario(s, None)
-    ref = position_reference(s)
-    trace = dict(result.trace)
-    trace.update(t=trace["time"], dy_ref=ref[1], ddy_ref=ref[2], dddy_ref=ref[3])
-    params = {**physics.bench_defaults(), **s.bench}
-    params["flow_model"] = int(params.get("flow_model", physics.FLOW_MODELS["iso6358"]))
-    c = s.controller
-    est = estimate_bounds(trace, params, lam=c.lam or 15.0, k1=c.k1 or 3000.0, k2=c.k2 or 1500.0, t_from=1.0)
+    est, k1, k2, eps_s, eps_sd = theorem_bounds(result, t_from=1.0)
     print(f"{s.name}, bench {s.bench}, sensing {s.sensing.mode}; observed max |sigma| {est.observed_sigma_max:.4g}")
     for label, stats in (("all samples", est.all_samples), ("velocity reversals excluded", est.excluding_reversals)):
         print(f"\n{label}: |a| max {stats.a_max:.4g}, 99th percentile {stats.a_p99:.4g} m/s^3; "
               f"b in [{stats.b_min:.3g}, {stats.b_max:.3g}], 1st-99th [{stats.b_p01:.3g}, {stats.b_p99:.3g}]")
-        print(stats.check(c.k1 or 3000.0, c.k2 or 1500.0, c.eps_s or 0.01, c.eps_sd or 0.9, robust=True).summary())
+        print(stats.check(k1, k2, eps_s, eps_sd, robust=True).summary())
 
 
 if __name__ == "__main__":

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 
@@ -85,7 +86,10 @@ def test_table_markdown_escapes_pipes_and_shows_savings_in_percent():
 
     m = {law: dict(values) for law, values in table.PAPER_TABLE.items()}
     text = table.markdown(m)
-    for line in text.splitlines():
-        if line.startswith("| Mean"):
-            assert "(\\|e_y\\|)" in line or "Mean\\|e\\|" in line or "Mean(alpha)" in line
+    # every row of a Markdown table has as many unescaped pipes as its header
+    for block in text.split("\n\n"):
+        rows = [line for line in block.splitlines() if line.startswith("|")]
+        widths = {len(re.findall(r"(?<!\\)\|", line)) for line in rows}
+        assert len(widths) <= 1, block
+    assert "Mean(\\|e_y\\|) (m)" in text
     assert "| energy saving of switching vs twisting | 60.2 % | 40..80 % | yes |" in text

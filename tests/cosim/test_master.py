@@ -44,7 +44,6 @@ def test_time_is_an_integer_step_counter_times_the_step():
     k = np.arange(10_000)
     assert pid.times == (k * 1e-4).tolist()  # exact: k*h, never a float sum
     assert [t for t, _ in ctrl.calls] == (k * 1e-4).tolist()
-    assert sum(0.1 for _ in range(10)) != 1.0  # the float sum this avoids would drift
 
 
 def test_controller_is_sampled_once_per_step_on_the_outputs_at_t_k():

@@ -90,3 +90,16 @@ def test_load_none_runs_without_the_pid():
     result = run_scenario(s, None)
     assert result.ok
     np.testing.assert_array_equal(result.trace["u_load"], 0.0)
+
+
+def test_theorem_bounds_on_the_bench_the_controller_knows_find_b_equal_to_one():
+    # nominal bench (its flows are the controller's polynomial, no lag, no dead band), ideal sensing:
+    # Phi_true/Phi_nom is 1 up to rounding, so the glue (parameters, valve opening, signs) is right
+    from cosim.run import theorem_bounds
+
+    s = short(sc.SCENARIO_ROOT / "paper" / "nominal-switching.yaml", sensing={"mode": "ideal"})
+    est, k1, k2, eps_s, eps_sd = theorem_bounds(run_scenario(s, None), t_from=0.2)
+    assert (k1, k2, eps_s, eps_sd) == (3000.0, 1500.0, 0.01, 0.9)
+    stats = est.all_samples
+    assert stats.n > 0
+    assert abs(stats.b_min - 1.0) < 1e-12 and abs(stats.b_max - 1.0) < 1e-12

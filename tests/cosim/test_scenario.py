@@ -105,3 +105,17 @@ def test_a_file_that_is_not_text_is_refused_in_one_line(tmp_path):
     path.write_bytes(b"name: x\n\xff\xfe\n")
     with pytest.raises(sc.ScenarioError, match=r"binary\.yaml: not a UTF-8 text file"):
         sc.load(path)
+
+
+def test_the_nominal_bench_scenario_is_the_controllers_nominal_model():
+    """scenarios/paper/_nominal-bench.yaml restates controller.nominal's parameters as data;
+    this keeps the two in step."""
+    from controller.nominal import nominal_parameters
+    from fmu_plant import physics
+
+    bench = sc.load(sc.SCENARIO_ROOT / "paper" / "nominal-switching.yaml").resolved()["bench"]
+    nominal = nominal_parameters()
+    for key, value in bench.items():
+        assert value == nominal[key], key
+    differs = {k for k, v in nominal.items() if k in physics.bench_defaults() and v != physics.bench_defaults()[k]}
+    assert differs <= set(bench)  # every nominal change from the defaults is in the scenario

@@ -18,7 +18,7 @@ To add a controller of your own, subclass :class:`Controller` and name it in a s
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 
 class Measurement(NamedTuple):
@@ -63,6 +63,14 @@ class Controller(ABC):
 
     def reset(self) -> None:  # noqa: B027 - a stateless controller needs no reset
         """Return to the initial state."""
+
+    def native(self) -> Any:
+        """A compiled twin the master's C kernel may call instead of :meth:`step`, or ``None``
+        (the default: the master calls :meth:`step`). A twin has ``function`` (the address of
+        ``int step(void *state, double t, const double *measured, const double *reference,
+        double *out)``), ``state``, ``begin_chunk(n)`` and ``write_back()``; see
+        :class:`controller.native.NativeSlidingMode`, and it must give the same bits as ``step``."""
+        return None
 
     @abstractmethod
     def step(self, t: float, measured: Measurement, reference: Reference) -> ControlOutput:

@@ -191,6 +191,22 @@ class Sensing:
             self._pP_block = self._pN_block = zeros
         self._i = 0
 
+    def next_noise(self, n: int) -> np.ndarray:
+        """The noise of the next ``n`` samples, rows ``(y, p_P, p_N)`` (shape ``(3, n)``), taken
+        from the same blocks as :meth:`corrupt` takes them, which then continues after them (the
+        compiled controller, :mod:`controller.native`, adds them in C)."""
+        out = np.empty((3, n))
+        j = 0
+        while j < n:
+            if self._i >= NOISE_BLOCK:
+                self._draw_blocks()
+            take = min(n - j, NOISE_BLOCK - self._i)
+            for row, block in enumerate((self._y_block, self._pP_block, self._pN_block)):
+                out[row, j : j + take] = block[self._i : self._i + take]
+            self._i += take
+            j += take
+        return out
+
     def measure(self, m: Measurement) -> Any:  # replaced per instance in __init__
         """``(y, v_hat, a_hat, p_P, p_N)`` from the bench's true outputs at this sample."""
         raise NotImplementedError  # pragma: no cover

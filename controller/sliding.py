@@ -2,10 +2,15 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 from .base import Controller, ControlOutput, Measurement, Reference
 from .laws import ExponentPolicy, homogeneous_omega
 from .nominal import BenchModel, nominal_model
 from .sensing import Sensing
+
+if TYPE_CHECKING:
+    from .native import NativeSlidingMode
 
 
 class SlidingModeController(Controller):
@@ -107,6 +112,14 @@ class SlidingModeController(Controller):
         self.sensing.reset()
         self.policy.reset()
         self._hoist()
+
+    def native(self) -> NativeSlidingMode | None:
+        """The compiled twin of this controller in its current state (:mod:`controller.native`),
+        bit-identical to :meth:`step`; ``None`` if a piece (a subclass's ``step``, another policy
+        or sensing class) has no twin."""
+        from .native import NativeSlidingMode, supports
+
+        return NativeSlidingMode(self) if supports(self) else None
 
     def step(self, t: float, measured: Measurement, reference: Reference) -> ControlOutput:
         """The command held over ``[t, t + Ts)``; see the class docstring for the law."""

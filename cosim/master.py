@@ -68,6 +68,12 @@ class Master:
     order: Order = "gauss-seidel"
     start_time: float = 0.0
     native: bool = True  # use the C stepping kernel when every slave and observer allows it
+    #: with the C kernel, call the controller's compiled twin (``Controller.native()``) if it has one
+    compiled_controller: bool = True
+    #: with the C kernel, sum the time spent in each part into :attr:`timings` (for the benchmark)
+    timing: bool = False
+    #: seconds per part of the last run, when :attr:`timing` is set and the C kernel ran
+    timings: dict[str, float] = field(default_factory=dict)
     slaves: list[Slave] = field(default_factory=list)
     signals: list[str] = field(default_factory=list)
     _connections: list[tuple[str, str]] = field(default_factory=list)
@@ -293,12 +299,16 @@ class Master:
     def _loop_native(self, n_steps, bus_list, plans, src, ctrl, observers, progress, stop) -> int:
         """The same macro steps as :meth:`_loop`, the slaves' part done by the C kernel.
 
-        Python keeps the controller; :class:`~cosim.native.Kernel` copies the sources onto the
-        bus, gathers the inputs, calls the FMUs in the same order with the same values, writes
-        their outputs on the bus and records each row (bus at ``t_k``, then the inputs given).
-        Only the controller outputs wired to a slave (the command) go onto the C bus each step;
-        the others are written into the recorded rows once per chunk. Observers receive the rows
-        one chunk at a time through ``observe_rows(rows, n_bus)``.
+        :class:`~cosim.native.Kernel` copies the sources onto the bus, gathers the inputs, calls
+        the FMUs in the same order with the same values, writes their outputs on the bus and
+        records each row (bus at ``t_k``, then the inputs given). Observers receive the rows one
+        chunk at a time through ``observe_rows(rows, n_bus)``.
+
+        If the controller has a compiled twin (``Controller.native()``, bit-identical to its
+        ``step``) and :attr:`compiled_controller` is set, the kernel calls it too and runs a whole
+        chunk in one call (:meth:`_chunks_compiled`). Otherwise Python calls the controller at
+        each step: only the controller outputs wired to a slave (the command) go onto the C bus
+        each step; the others are written into the recorded rows once per chunk.
         """
         from .native import Kernel
 
@@ -308,37 +318,52 @@ class Master:
                         sources=[i for i, _ in src])
         bus = kernel.bus
         bus[:] = bus_list
+        twin = ctrl.controller.native() if ctrl is not None and self.compiled_controller else None
+        kernel.set_timing(self.timing)
+        self.timings = {}
+        if twin is not None:
+            kernel.set_controller(twin, ctrl.measured, ctrl.outputs[0])
+        try:
+            if twin is not None or ctrl is None:
+                return self._chunks_compiled(kernel, n_steps, src, ctrl, observers, progress, stop)
+            return self._steps_python_controller(kernel, n_steps, src, ctrl, observers, progress, stop)
+        finally:
+            if twin is not None:
+                twin.write_back()
+            if self.timing:  # the parts the kernel called: the slaves, and the controller if compiled
+                names = ["controller", *(s.name for s in self.slaves)]
+                self.timings = {n: ns * 1e-9 for n, ns in zip(names, kernel.ns) if n != "controller" or twin}
+
+    def _steps_python_controller(self, kernel, n_steps, src, ctrl, observers, progress, stop) -> int:
+        """The macro steps with the controller called from Python: one kernel call per step."""
+        h, t0 = self.step, self.start_time
+        bus = kernel.bus
         call, context = kernel.call, kernel.context
         controls: list[ControlOutput] = []
-        if ctrl is not None:
-            measure = itemgetter(*ctrl.measured)
-            c0 = ctrl.outputs[0]
-            c1 = c0 + len(ctrl.outputs)
-            control_step = ctrl.controller.step
+        measure = itemgetter(*ctrl.measured)
+        c0 = ctrl.outputs[0]
+        c1 = c0 + len(ctrl.outputs)
+        control_step = ctrl.controller.step
 
         def hand_over(n_rows: int) -> None:
-            if controls:
-                kernel.rows[:n_rows, c0:c1] = controls[:n_rows]
+            kernel.rows[:n_rows, c0:c1] = controls[:n_rows]
             for obs in observers:
                 obs.observe_rows(kernel.rows[:n_rows], kernel.n_bus)
             controls.clear()
 
         make_reference = Reference._make
         make_measurement = Measurement._make
-        k = 0
         for k0 in range(0, n_steps, CHUNK):
             k1 = min(k0 + CHUNK, n_steps)
-            ref_rows = ctrl.reference(k0, k1).T.tolist() if ctrl is not None else None
+            ref_rows = ctrl.reference(k0, k1).T.tolist()
             kernel.load_chunk([v(k0, k1) for _, v in src], k0, k1)
             for k in range(k0, k1):
                 t = t0 + k * h
-                if ctrl is not None:
-                    out = control_step(t, make_measurement(measure(bus)), make_reference(ref_rows[k - k0]))
-                    bus[c0] = out[0]
-                    controls.append(out)
+                out = control_step(t, make_measurement(measure(bus)), make_reference(ref_rows[k - k0]))
+                bus[c0] = out[0]
+                controls.append(out)
                 if call(context, k - k0):
-                    if ctrl is not None:
-                        controls.pop()
+                    controls.pop()
                     hand_over(k - k0)
                     index, what = kernel.failure()
                     slave = self.slaves[index]
@@ -351,6 +376,34 @@ class Master:
                     exc.steps_done = k + 1  # type: ignore[attr-defined]
                     raise exc
             hand_over(k1 - k0)
+            if progress is not None:
+                progress(k1)
+        return n_steps
+
+    def _chunks_compiled(self, kernel, n_steps, src, ctrl, observers, progress, stop) -> int:
+        """The macro steps with the controller compiled (or absent): one kernel call per chunk.
+
+        A stop signal is honoured at the end of the chunk it arrives in (10 000 steps, a few
+        hundredths of a second)."""
+        k0 = 0
+        for k0 in range(0, n_steps, CHUNK):
+            k1 = min(k0 + CHUNK, n_steps)
+            kernel.load_chunk([v(k0, k1) for _, v in src], k0, k1,
+                              reference=ctrl.reference(k0, k1) if ctrl is not None else None)
+            status, done = kernel.run_rows(0, k1 - k0)
+            for obs in observers:
+                obs.observe_rows(kernel.rows[:done], kernel.n_bus)
+            if status:
+                index, what = kernel.failure()
+                slave = self.slaves[index]
+                t = self.start_time + (k0 + done) * self.step
+                exc = SlaveError(f"{slave.name}: {what} failed at t = {t:.9g} s{slave._last_message()}")
+                exc.steps_done = k0 + done  # type: ignore[attr-defined]
+                raise exc
+            if stop["signal"] is not None:
+                exc = Interrupted(f"interrupted by signal {stop['signal']} after {k1} of {n_steps} steps")
+                exc.steps_done = k1  # type: ignore[attr-defined]
+                raise exc
             if progress is not None:
                 progress(k1)
         return n_steps

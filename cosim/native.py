@@ -11,10 +11,6 @@ first use, cached by the hash of its source, under ``build/native/`` of the proj
 from __future__ import annotations
 
 import ctypes
-import fcntl
-import hashlib
-import os
-import subprocess
 from ctypes import POINTER, c_double, c_int, c_size_t, c_uint, c_void_p
 from functools import lru_cache
 from pathlib import Path
@@ -22,7 +18,6 @@ from pathlib import Path
 import numpy as np
 
 SOURCE = Path(__file__).resolve().parent / "c" / "kernel.c"
-FLAGS = ("-std=c99", "-O2", "-fPIC", "-ffp-contract=off", "-Wall", "-Wextra", "-Wpedantic", "-Werror", "-shared")
 
 
 class _Slave(ctypes.Structure):
@@ -59,31 +54,26 @@ class _Context(ctypes.Structure):
         ("chunk", c_size_t),
         ("failed_slave", c_int),
         ("failed_call", c_int),
+        ("control", c_void_p),
+        ("control_state", c_void_p),
+        ("measured_index", POINTER(c_size_t)),
+        ("reference", POINTER(c_double)),
+        ("control_first", c_size_t),
+        ("timing", c_int),
+        ("ns", POINTER(c_double)),
     ]
 
 
 @lru_cache(maxsize=1)
 def library() -> ctypes.CDLL:
-    """Compile (once, cached by content hash, under ``native/`` of the build root) and load the kernel."""
-    from fmu_plant.build import BuildError, build_root, compiler_version, find_compiler
+    """Compile (once, cached by content hash) and load the kernel."""
+    from fmu_plant.build import native_library
 
-    cc = find_compiler()
-    digest = hashlib.sha256(SOURCE.read_bytes() + " ".join(FLAGS).encode() + compiler_version(cc).encode())
-    folder = build_root() / "native" / digest.hexdigest()[:16]
-    target = folder / "libcosim_kernel.so"
-    folder.mkdir(parents=True, exist_ok=True)
-    with open(folder / ".lock", "w") as lock:
-        fcntl.flock(lock, fcntl.LOCK_EX)
-        if not target.exists():
-            tmp = folder / f".libcosim_kernel.{os.getpid()}.so"
-            proc = subprocess.run([*cc.split(), *FLAGS, "-o", str(tmp), str(SOURCE)], capture_output=True, text=True)
-            if proc.returncode != 0:
-                first = (proc.stderr.strip().splitlines() or ["(no message)"])[0]
-                raise BuildError(f"compiling the stepping kernel failed: {first}")
-            os.replace(tmp, target)
-    lib = ctypes.CDLL(str(target))
+    lib = ctypes.CDLL(str(native_library(SOURCE, "the stepping kernel")))
     lib.cosim_macro_step.argtypes = (POINTER(_Context), c_size_t)
     lib.cosim_macro_step.restype = c_int
+    lib.cosim_run_rows.argtypes = (POINTER(_Context), c_size_t, c_size_t, POINTER(c_size_t))
+    lib.cosim_run_rows.restype = c_int
     return lib
 
 
@@ -121,16 +111,47 @@ class Kernel:
                              self.rows.ctypes.data_as(POINTER(c_double)), self.row_len,
                              len(sources), self._source_index,
                              self.source_values.ctypes.data_as(POINTER(c_double)), block, -1, -1)
+        #: Nanoseconds spent per part when timing is on: ``[0]`` the compiled controller, then each slave.
+        self.ns = np.zeros(1 + len(slaves))
+        self._ctx.ns = self.ns.ctypes.data_as(POINTER(c_double))
+        self.reference = np.zeros((block, 4))
+        self._ctx.reference = self.reference.ctypes.data_as(POINTER(c_double))
+        self.twin = None
         #: ``call(context, row)``: macro step ``k0 + row`` from ``t = t0 + (k0 + row)*h``, recorded
         #: into ``rows[row]``; returns 0 or the failing FMI status (then see :meth:`failure`).
         self.context = ctypes.byref(self._ctx)
         self.call = self._lib.cosim_macro_step
 
-    def load_chunk(self, values: list[np.ndarray], k0: int, k1: int) -> None:
-        """Start the chunk of steps ``k0 .. k1-1``; ``values`` are the sources' samples for it."""
+    def set_controller(self, twin, measured: list[int], first: int) -> None:
+        """Call the compiled controller ``twin`` (see :meth:`controller.base.Controller.native`)
+        at every step: its measurements from the bus indices ``measured``, its outputs onto the
+        bus from index ``first``."""
+        self.twin = twin
+        self._measured = (c_size_t * len(measured))(*measured)
+        self._ctx.control, self._ctx.control_state = twin.function, twin.state
+        self._ctx.measured_index = self._measured
+        self._ctx.control_first = first
+
+    def set_timing(self, on: bool) -> None:
+        """Sum the time spent per part into :attr:`ns` (costs two clock reads per call)."""
+        self._ctx.timing = int(on)
+
+    def load_chunk(self, values: list[np.ndarray], k0: int, k1: int, reference: np.ndarray | None = None) -> None:
+        """Start the chunk of steps ``k0 .. k1-1``; ``values`` are the sources' samples for it and
+        ``reference`` (shape ``(4, k1 - k0)``) the compiled controller's reference."""
         self._ctx.k0 = k0
         for i, v in enumerate(values):
             self.source_values[i, : k1 - k0] = v
+        if reference is not None:
+            self.reference[: k1 - k0] = reference.T
+        if self.twin is not None:
+            self.twin.begin_chunk(k1 - k0)
+
+    def run_rows(self, row0: int, n: int) -> tuple[int, int]:
+        """Steps ``row0 .. row0+n-1`` of the chunk in one call; returns ``(status, steps done)``."""
+        done = c_size_t(0)
+        status = self._lib.cosim_run_rows(self.context, row0, n, ctypes.byref(done))
+        return status, done.value
 
     def failure(self) -> tuple[int, str]:
         """The slave index and the FMI call of the last failure."""

@@ -116,7 +116,8 @@ def build_master(
     scenario: Scenario, bench: Slave, pid: Slave | None, controller: Controller
 ) -> tuple[Master, refs.Chunks, dict[str, tuple[str, int]]]:
     """Wire the system of SPEC 5: controller -> bench.u, F_ref/F_ext -> PID -> bench.u_load."""
-    master = Master(step=scenario.step, order=scenario.master.order)
+    master = Master(step=scenario.step, order=scenario.master.order,
+                    compiled_controller=scenario.master.compiled_controller)
     # Evaluated chunk by chunk as the run goes, so memory is flat in the run length.
     y_ref = refs.sampled(position_signal(scenario), scenario.step, order=3)
     F_ref = refs.sampled(load_signal(scenario), scenario.step, order=0)

@@ -51,6 +51,11 @@ class MasterConfig(_Strict):
         "gauss-seidel",
         description="gauss-seidel: the bench takes the PID's output after its step; jacobi: before",
     )
+    compiled_controller: bool = Field(
+        True,
+        description="call a built-in law's compiled twin from the C stepping kernel (bit-identical to "
+        "its Python step, several times faster); false: call the Python step at every sample",
+    )
 
 
 class ReferenceConfig(_Strict):

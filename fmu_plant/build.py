@@ -203,3 +203,27 @@ def build_all(out_dir: str | Path | None = None, force: bool = False) -> dict[st
     out = Path(out_dir) if out_dir is not None else build_root() / "fmus"
     out.mkdir(parents=True, exist_ok=True)
     return {model_id: build_fmu(model_id, out, force) for model_id in MODELS}
+
+
+#: Flags of the project's small hand-written C libraries (the stepping kernel, the compiled
+#: controller): strict warnings, no fused multiply-add, so results equal the Python code's bit for bit.
+NATIVE_FLAGS = ("-std=c99", "-O2", "-fPIC", "-ffp-contract=off", "-Wall", "-Wextra", "-Wpedantic", "-Werror",
+                "-shared")
+
+
+def native_library(source: Path, what: str) -> Path:
+    """Compile the C file ``source`` into a shared library (once, cached by the hash of the source,
+    the flags and the compiler, under ``native/`` of :func:`build_root`, safe for concurrent
+    processes) and return its path. Raises :class:`BuildError` with a one-line message."""
+    cc = find_compiler()
+    digest = hashlib.sha256(source.read_bytes() + " ".join(NATIVE_FLAGS).encode() + compiler_version(cc).encode())
+    folder = build_root() / "native" / f"{source.stem}-{digest.hexdigest()[:16]}"
+    target = folder / f"lib{source.stem}.so"
+    folder.mkdir(parents=True, exist_ok=True)
+    with open(folder / ".lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if not target.exists():
+            tmp = folder / f".lib{source.stem}.{os.getpid()}.so"
+            _run([*cc.split(), *NATIVE_FLAGS, "-o", str(tmp), str(source), "-lm"], what)
+            os.replace(tmp, target)
+    return target

@@ -14,13 +14,23 @@
  * for the current chunk onto the bus. The recorded row is the bus at t_k followed by the inputs
  * given to each slave (flattened).
  * It returns 0, or the failing FMI status with ctx->failed_slave and ctx->failed_call set.
+ *
+ * cosim_run_rows(ctx, row0, n, &done) does steps row0 .. row0+n-1 of the chunk in one call and,
+ * when the controller is compiled (ctx->control set, see controller/native.py), calls it at each
+ * step between the sources and the slaves, as the Python master calls Controller.step: it reads
+ * the measurements from the bus and the reference row of the chunk, and writes its outputs on
+ * the bus (contiguous from ctx->control_first). With ctx->timing set, the time spent in the
+ * controller and in each slave's calls is summed into ctx->ns (for the benchmark's split).
  */
+#define _POSIX_C_SOURCE 199309L
 #include <stddef.h>
 #include <string.h>
+#include <time.h>
 
 typedef int (*set_real_fn)(void *, const unsigned int *, size_t, const double *);
 typedef int (*get_real_fn)(void *, const unsigned int *, size_t, double *);
 typedef int (*do_step_fn)(void *, double, double, int);
+typedef int (*control_fn)(void *, double, const double *, const double *, double *);
 
 typedef struct {
     void *component;
@@ -53,9 +63,24 @@ typedef struct {
     size_t chunk;
     int failed_slave;
     int failed_call; /* 0 set, 1 step, 2 get */
+    /* the compiled controller, or NULL */
+    control_fn control;
+    void *control_state;
+    const size_t *measured_index; /* bus index of y, v, a, p_P, p_N */
+    const double *reference;      /* chunk x 4 values: y_ref and its derivatives, row by row */
+    size_t control_first;         /* the controller's 6 outputs sit on the bus from here */
+    /* timing: if set, nanoseconds summed per part: [0] controller, [1 + i] slave i */
+    int timing;
+    double *ns;
 } cosim_context;
 
 enum { FMI2_WARNING = 1 };
+
+static double now_ns(void) {
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (double)ts.tv_sec * 1e9 + (double)ts.tv_nsec;
+}
 
 static int fail(cosim_context *ctx, size_t slave, int call, int status) {
     ctx->failed_slave = (int)slave;
@@ -67,27 +92,43 @@ static int set_inputs(cosim_context *ctx, size_t i, double *applied) {
     cosim_slave *s = &ctx->slaves[i];
     size_t j;
     int status;
+    double t0 = ctx->timing ? now_ns() : 0.0;
     for (j = 0; j < s->n_in; j++) {
         s->in_values[j] = ctx->bus[s->in_src[j]];
         applied[j] = s->in_values[j];
     }
     status = s->set_real(s->component, s->in_vr, s->n_in, s->in_values);
+    if (ctx->timing) ctx->ns[1 + i] += now_ns() - t0;
     return status > FMI2_WARNING ? fail(ctx, i, 0, status) : 0;
 }
 
 static int get_outputs(cosim_context *ctx, size_t i) {
     cosim_slave *s = &ctx->slaves[i];
+    double t0 = ctx->timing ? now_ns() : 0.0;
     int status = s->get_real(s->component, s->out_vr, s->n_out, ctx->bus + s->out_first);
+    if (ctx->timing) ctx->ns[1 + i] += now_ns() - t0;
     return status > FMI2_WARNING ? fail(ctx, i, 2, status) : 0;
 }
 
 static int step(cosim_context *ctx, size_t i, double t) {
     cosim_slave *s = &ctx->slaves[i];
+    double t0 = ctx->timing ? now_ns() : 0.0;
     int status = s->do_step(s->component, t, ctx->h, 1);
+    if (ctx->timing) ctx->ns[1 + i] += now_ns() - t0;
     return status > FMI2_WARNING ? fail(ctx, i, 1, status) : 0;
 }
 
-int cosim_macro_step(cosim_context *ctx, size_t row) {
+/* The compiled controller at step `row` of the chunk: measurements from the bus, outputs onto it. */
+static void control(cosim_context *ctx, size_t row, double t) {
+    double measured[5];
+    size_t j;
+    double t0 = ctx->timing ? now_ns() : 0.0;
+    for (j = 0; j < 5; j++) measured[j] = ctx->bus[ctx->measured_index[j]];
+    ctx->control(ctx->control_state, t, measured, ctx->reference + 4 * row, ctx->bus + ctx->control_first);
+    if (ctx->timing) ctx->ns[0] += now_ns() - t0;
+}
+
+static int macro_step(cosim_context *ctx, size_t row, int with_control) {
     double t = ctx->t0 + (double)(ctx->k0 + row) * ctx->h;
     double *record = ctx->rows + row * ctx->row_len;
     double *applied = record + ctx->n_bus;
@@ -95,6 +136,7 @@ int cosim_macro_step(cosim_context *ctx, size_t row) {
     int status;
     for (i = 0; i < ctx->n_sources; i++)
         ctx->bus[ctx->source_index[i]] = ctx->source_values[i * ctx->chunk + row];
+    if (with_control) control(ctx, row, t);
     if (!ctx->jacobi) {
         memcpy(record, ctx->bus, ctx->n_bus * sizeof(double));
         for (i = 0; i < ctx->n_slaves; i++) {
@@ -115,5 +157,23 @@ int cosim_macro_step(cosim_context *ctx, size_t row) {
         if ((status = step(ctx, i, t)) != 0) return status;
     for (i = 0; i < ctx->n_slaves; i++)
         if ((status = get_outputs(ctx, i)) != 0) return status;
+    return 0;
+}
+
+/* One macro step; the controller (if any) was called by Python and its command is on the bus. */
+int cosim_macro_step(cosim_context *ctx, size_t row) { return macro_step(ctx, row, 0); }
+
+/* Steps row0 .. row0+n-1 of the chunk with the compiled controller (if ctx->control is set);
+ * *done receives the number of steps completed. Returns 0 or the failing FMI status. */
+int cosim_run_rows(cosim_context *ctx, size_t row0, size_t n, size_t *done) {
+    size_t row;
+    int status;
+    for (row = row0; row < row0 + n; row++) {
+        if ((status = macro_step(ctx, row, ctx->control != NULL)) != 0) {
+            *done = row - row0;
+            return status;
+        }
+    }
+    *done = n;
     return 0;
 }

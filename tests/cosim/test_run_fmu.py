@@ -47,18 +47,19 @@ def test_cosim_run_writes_the_promised_files(tmp_path):
 
 def test_ctrl_c_keeps_the_trace_and_says_why(tmp_path):
     out = tmp_path / "run"
-    proc = subprocess.Popen([sys.executable, "-m", "cosim", "run", "--duration", "60", "--out", str(out)],
+    # 600 s simulated take several seconds even on the compiled path: the signal arrives mid-run
+    proc = subprocess.Popen([sys.executable, "-m", "cosim", "run", "--duration", "600", "--out", str(out)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.time() + 120
     while not list(out.glob(".trace.csv.*part")) and time.time() < deadline:
-        time.sleep(0.1)
-    time.sleep(1.5)
+        time.sleep(0.05)
+    time.sleep(0.5)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 130
     assert "interrupted" in err
     metrics = json.loads((out / "metrics.json").read_text())
-    assert metrics["status"] == "interrupted" and 0 < metrics["steps"] < 300_000
+    assert metrics["status"] == "interrupted" and 0 < metrics["steps"] < 3_000_000
     rows = (out / "trace.csv").read_text().splitlines()
     assert len(rows) - 1 == metrics["steps"]
     assert not [p for p in os.listdir(out) if p.endswith(".part")]
@@ -75,14 +76,44 @@ def test_a_failing_fmu_fails_the_run_with_its_reason(tmp_path):
     assert metrics["status"] == "failed" and metrics["error"] == result.error
 
 
-@pytest.mark.parametrize("order", ["gauss-seidel", "jacobi"])
-def test_fast_path_is_bit_identical_to_plain_fmpy(order):
-    s = short(master={"order": order})
+@pytest.mark.parametrize(
+    ("order", "law", "sensing"),
+    [
+        ("gauss-seidel", "switching", {}),
+        ("jacobi", "switching", {}),
+        ("gauss-seidel", "continuous", {"y_noise": 2e-6, "p_quant": 50.0}),
+        ("jacobi", "twisting", {"mode": "ideal", "p_noise": 100.0}),
+    ],
+)
+def test_fast_paths_are_bit_identical_to_plain_fmpy(order, law, sensing):
+    # three paths: C kernel + compiled controller (the default), C kernel + Python controller,
+    # and the unoptimised one: FMPy's FMU2Slave stepped by the Python loop with the Python controller
+    s = short(master={"order": order}, controller={"type": law}, sensing=sensing)
     fast = run_scenario(s, None)
+    python_law = run_scenario(short(master={"order": order, "compiled_controller": False},
+                                    controller={"type": law}, sensing=sensing), None)
     plain = run_scenario(s, None, slaves=default_slaves(s, slave_class=FMUSlave))
+    assert fast.ok and python_law.ok and plain.ok
     for c in TRACE_COLUMNS:
         np.testing.assert_array_equal(fast.trace[c], plain.trace[c], err_msg=c)
-    assert fast.metrics["energy"] == plain.metrics["energy"]
+        np.testing.assert_array_equal(python_law.trace[c], plain.trace[c], err_msg=c)
+    assert fast.metrics["energy"] == python_law.metrics["energy"] == plain.metrics["energy"]
+    assert 0.0 < np.mean(plain.trace["alpha"]) < 1.0 or law == "twisting"
+
+
+@pytest.mark.parametrize("compiled", [True, False])
+def test_the_kernel_calls_the_compiled_controller_unless_told_not_to(compiled):
+    from cosim.run import build_master, make_controller
+
+    s = short(duration=0.1, master={"compiled_controller": compiled})
+    bench, pid = default_slaves(s)
+    master, _, _ = build_master(s, bench, pid, make_controller(s))
+    master.timing = True
+    assert master.run(s.n_steps, {bench.name: dict(s.bench), pid.name: dict(s.load.pid)}) == s.n_steps
+    # the kernel times the parts it calls: the controller only when it is the compiled twin
+    expected = {"controller", "load_pid", "bench"} if compiled else {"load_pid", "bench"}
+    assert set(master.timings) == expected
+    assert all(v > 0.0 for v in master.timings.values())
 
 
 def test_load_none_runs_without_the_pid():

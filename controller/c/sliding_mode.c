@@ -1,0 +1,182 @@
+/* The paper's sliding-mode controller, one sample per call: the compiled twin of
+ * controller.sliding.SlidingModeController.step (with controller.sensing and controller.laws).
+ *
+ * Every operation is the Python one, in the same order, on IEEE doubles (built with
+ * -ffp-contract=off and without -ffast-math, so no operation is fused or reordered), and the
+ * functions are the C library's cbrt, sqrt, pow and floor that Python's math module and float
+ * power call: the twin's outputs are bit-identical to the Python controller's
+ * (tests/controller/test_controller_native.py checks it for every law and sensing chain).
+ * Every constant (gains, bands, the nominal model's coefficients, the differentiator's
+ * coefficients, the noise samples) is computed in Python and copied into smc_state, so no number
+ * is written twice. Equation numbers are the paper's; see the Python docstrings for the law.
+ *
+ * sign(0) = 0 and |0|^0*sign(0) = 0 (SPEC 4); a NaN stays NaN (x*0.0), so a broken measurement
+ * reaches the bench, which refuses it.
+ */
+#include <math.h>
+#include <stddef.h>
+
+enum { TWISTING = 0, LINEAR = 1, SWITCHING = 2, CONTINUOUS = 3 };
+enum { IDEAL = 0, DIFFERENTIATOR = 1 };
+
+typedef struct {
+    /* eq. (2), (8) and the command limit */
+    int policy;
+    double k1, k2, lam, u_max;
+    /* eq. (9) and (15): bands, rate, period, and the continuous exponent's state alpha_k */
+    double eps_s, eps_sd, k_alpha, Ts_alpha, alpha;
+    /* nominal model (SPEC 4): flow_gain * polynomial coefficients, in powers of p in bar */
+    double phi[6], plus[6], minus[6];
+    double V0, S, c_v, c_f, b_v;
+    /* sensing: mode, Levant differentiator (coefficients, Euler step, Taylor term, state) */
+    int mode;
+    double c0, c1, c2, Ts, half_Ts2;
+    double z0, z1, z2;
+    int started;
+    /* sensing: noise samples of the current chunk (already scaled), quantisation steps */
+    int corrupts;
+    const double *noise_y, *noise_pP, *noise_pN;
+    size_t i_noise;
+    double y_quant, p_quant;
+} smc_state;
+
+static double sign(double x) {
+    if (x > 0.0) return 1.0;
+    if (x < 0.0) return -1.0;
+    return x * 0.0;
+}
+
+static double signed_power(double x, double p) {
+    if (x > 0.0) return pow(x, p);
+    if (x < 0.0) return -pow(-x, p);
+    return x * 0.0;
+}
+
+/* eq. (8), with alpha = 0 (twisting) and alpha = 1 (linear) on their own exact branches */
+static double homogeneous_omega(double sigma, double sigma_dot, double alpha, double k1, double k2) {
+    if (alpha == 0.0) return -k1 * sign(sigma) - k2 * sign(sigma_dot);
+    if (alpha == 1.0) return -k1 * sigma - k2 * sigma_dot;
+    return -k1 * signed_power(sigma, alpha / (2.0 - alpha)) - k2 * signed_power(sigma_dot, alpha);
+}
+
+/* alpha_k of the exponent policy; advances the continuous one (eq. 15, a limited integrator) */
+static double exponent(smc_state *c, double sigma, double sigma_dot) {
+    double alpha, beta, next;
+    switch (c->policy) {
+    case TWISTING:
+        return 0.0;
+    case LINEAR:
+        return 1.0;
+    case SWITCHING: /* eq. (9) */
+        return (fabs(sigma) < c->eps_s && fabs(sigma_dot) < c->eps_sd) ? 1.0 : 0.0;
+    default: /* CONTINUOUS, eq. (15) */
+        alpha = c->alpha;
+        beta = c->k_alpha * (-1.0 + sign(c->eps_s - fabs(sigma)) + sign(c->eps_sd - fabs(sigma_dot)));
+        next = alpha + c->Ts_alpha * beta;
+        c->alpha = next < 0.0 ? 0.0 : (next > 1.0 ? 1.0 : next);
+        return alpha;
+    }
+}
+
+/* q*floor(x/q + 1/2); a non-finite x passes unchanged */
+static double quantise(double x, double q) {
+    if (!isfinite(x)) return x;
+    return q * floor(x / q + 0.5);
+}
+
+/* Second-order Levant differentiator, explicit Euler with the Livne-Levant Taylor term:
+ * returns the estimates (z1, z2) of (y', y'') at this sample and advances the state. */
+static void differentiate(smc_state *c, double y, double *v_hat, double *a_hat) {
+    double z0, z1, z2, e0, v0, e1, v1, e2, d2;
+    if (!c->started) {
+        c->z0 = y;
+        c->z1 = 0.0;
+        c->z2 = 0.0;
+        c->started = 1;
+    }
+    z0 = c->z0;
+    z1 = c->z1;
+    z2 = c->z2;
+    e0 = z0 - y;
+    v0 = z1 - (e0 > 0.0 ? c->c0 * cbrt(e0 * e0) : -c->c0 * cbrt(e0 * e0));
+    e1 = z1 - v0;
+    v1 = z2 - (e1 > 0.0 ? c->c1 * sqrt(e1) : -c->c1 * sqrt(-e1));
+    e2 = z2 - v1;
+    d2 = e2 > 0.0 ? -c->c2 : (e2 < 0.0 ? c->c2 : 0.0);
+    c->z0 = z0 + c->Ts * v0 + c->half_Ts2 * z2;
+    c->z1 = z1 + c->Ts * v1;
+    c->z2 = z2 + c->Ts * d2;
+    *v_hat = z1;
+    *a_hat = z2;
+}
+
+static double horner(const double *k, double x) {
+    return ((((k[5] * x + k[4]) * x + k[3]) * x + k[2]) * x + k[1]) * x + k[0];
+}
+
+/* One sample: measured = the bench's true (y, v, a, p_P, p_N), reference = (y_ref, dy_ref,
+ * ddy_ref, dddy_ref); out = (u, sigma, sigma_dot, alpha, v_hat, a_hat). Returns 0. */
+int smc_step(void *state, double t, const double *measured, const double *reference, double *out) {
+    smc_state *c = (smc_state *)state;
+    double y = measured[0], v_hat = measured[1], a_hat = measured[2];
+    double p_P = measured[3], p_N = measured[4];
+    double y_ref = reference[0], dy_ref = reference[1], ddy_ref = reference[2], dddy_ref = reference[3];
+    double ev, sigma, sigma_dot, alpha, omega, xP, xN, V_P, V_N, Psi_nom, nu, Phi_nom, u;
+    size_t i;
+    (void)t;
+
+    if (c->corrupts) { /* sensor noise, then quantisation */
+        i = c->i_noise++;
+        y = y + c->noise_y[i];
+        p_P = p_P + c->noise_pP[i];
+        p_N = p_N + c->noise_pN[i];
+        if (c->y_quant != 0.0) y = quantise(y, c->y_quant);
+        if (c->p_quant != 0.0) {
+            p_P = quantise(p_P, c->p_quant);
+            p_N = quantise(p_N, c->p_quant);
+        }
+    }
+    if (c->mode == DIFFERENTIATOR) differentiate(c, y, &v_hat, &a_hat);
+
+    ev = v_hat - dy_ref; /* eq. (2) and its derivative */
+    sigma = ev + c->lam * (y - y_ref);
+    sigma_dot = a_hat - ddy_ref + c->lam * ev;
+    alpha = exponent(c, sigma, sigma_dot);
+    omega = homogeneous_omega(sigma, sigma_dot, alpha, c->k1, c->k2);
+
+    xP = p_P * 1e-5; /* nominal model, pressures in bar */
+    xN = p_N * 1e-5;
+    V_P = c->V0 + c->S * y;
+    V_N = c->V0 - c->S * y;
+    Psi_nom = horner(c->phi, xP) / V_P - horner(c->phi, xN) / V_N - c->c_v * v_hat * (p_P / V_P + p_N / V_N) +
+              c->c_f * (c->S * (p_P - p_N) - c->b_v * v_hat) - dddy_ref - c->lam * ddy_ref;
+    nu = omega - Psi_nom; /* eq. (5) */
+    out[1] = sigma;
+    out[2] = sigma_dot;
+    out[3] = alpha;
+    out[4] = v_hat;
+    out[5] = a_hat;
+    if (nu > 0.0)
+        Phi_nom = horner(c->plus, xP) / V_P + horner(c->minus, xN) / V_N;
+    else if (nu < 0.0)
+        Phi_nom = horner(c->minus, xP) / V_P + horner(c->plus, xN) / V_N;
+    else {
+        out[0] = nu * 0.0;
+        return 0;
+    }
+    u = nu / Phi_nom;
+    if (u > c->u_max)
+        u = c->u_max;
+    else if (u < -c->u_max)
+        u = -c->u_max;
+    out[0] = u;
+    return 0;
+}
+
+/* The same law for n samples in a row, for tests and the benchmark: measured is n x 5,
+ * reference n x 4, out n x 6, row-major. */
+int smc_steps(void *state, size_t n, const double *measured, const double *reference, double *out) {
+    size_t k;
+    for (k = 0; k < n; k++) smc_step(state, 0.0, measured + 5 * k, reference + 4 * k, out + 6 * k);
+    return 0;
+}

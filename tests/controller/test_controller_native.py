@@ -1,0 +1,121 @@
+"""The compiled controller (controller/c/sliding_mode.c) against the Python one, bit for bit."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from controller.base import Measurement, Reference
+from controller.factory import make_controller
+from controller.laws import ExponentPolicy, Switching
+from controller.sliding import SlidingModeController
+
+TS = 2e-4
+SENSING = {
+    "differentiator": {},
+    "ideal": {"mode": "ideal"},
+    "noisy differentiator": {"y_noise": 1e-5, "y_quant": 1e-6, "p_noise": 50.0, "p_quant": 100.0},
+    "noisy ideal": {"mode": "ideal", "p_noise": 30.0},
+}
+
+
+def samples(n: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """Measurements and references that visit both sides of the bands of eqs. (9) and (15):
+    close tracking (small sigma, so alpha leaves 0) in the first half, large errors after."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(n) * TS
+    y_ref = 0.05 * np.sin(3.0 * t)
+    dy_ref = 0.15 * np.cos(3.0 * t)
+    ddy_ref = -0.45 * np.sin(3.0 * t)
+    dddy_ref = -1.35 * np.cos(3.0 * t)
+    scale = np.where(t < t[n // 2], 1e-5, 3e-3)
+    y = y_ref + scale * np.sin(40.0 * t) + 0.1 * scale * rng.standard_normal(n)
+    v = dy_ref + 40.0 * scale * np.cos(40.0 * t)
+    a = ddy_ref + 1e3 * scale * rng.standard_normal(n)
+    p_P = 5.3e5 + 1e5 * np.sin(t)
+    p_N = 5.3e5 - 1e5 * np.sin(t)
+    return np.column_stack([y, v, a, p_P, p_N]), np.column_stack([y_ref, dy_ref, ddy_ref, dddy_ref])
+
+
+def python_steps(controller, measured: np.ndarray, reference: np.ndarray) -> np.ndarray:
+    step = controller.step
+    return np.array([tuple(step(0.0, Measurement._make(m), Reference._make(r)))
+                     for m, r in zip(measured.tolist(), reference.tolist())])
+
+
+def same_bits(a: np.ndarray, b: np.ndarray) -> None:
+    assert a.shape == b.shape
+    np.testing.assert_array_equal(a.view(np.uint64), b.view(np.uint64))
+
+
+@pytest.mark.parametrize("sensing", SENSING, ids=list(SENSING))
+@pytest.mark.parametrize("kind", ["twisting", "linear", "switching", "continuous"])
+def test_compiled_law_gives_the_python_bits(kind, sensing):
+    measured, reference = samples(12_000)
+    python = make_controller({"type": kind}, SENSING[sensing], TS, seed=5)
+    python.reset()
+    compiled = make_controller({"type": kind}, SENSING[sensing], TS, seed=5)
+    compiled.reset()
+    expected = python_steps(python, measured, reference)
+    got = compiled.native().steps(measured, reference)
+    same_bits(got, expected)
+    alpha = expected[:, 3]
+    if kind in ("switching", "continuous"):  # the samples exercise both exponents (and between)
+        assert alpha.min() == 0.0 and alpha.max() > 0.5
+    if kind == "continuous":
+        assert np.any((alpha > 0.0) & (alpha < 1.0))
+
+
+def test_twin_writes_its_state_back_and_python_continues_from_it():
+    measured, reference = samples(6_000, seed=2)
+    half = 3_000
+    python = make_controller({"type": "continuous"}, SENSING["noisy differentiator"], TS, seed=1)
+    python.reset()
+    expected = python_steps(python, measured, reference)
+    mixed = make_controller({"type": "continuous"}, SENSING["noisy differentiator"], TS, seed=1)
+    mixed.reset()
+    twin = mixed.native()
+    first = twin.steps(measured[:half], reference[:half])
+    twin.write_back()
+    second = python_steps(mixed, measured[half:], reference[half:])  # Python from the C state
+    same_bits(np.vstack([first, second]), expected)
+
+
+def test_non_finite_measurements_stay_non_finite():
+    measured, reference = samples(40)
+    measured[10, 0] = np.nan  # a broken position sensor
+    measured[20, 3] = np.inf
+    for kind in ("switching", "continuous"):
+        python = make_controller({"type": kind}, {"mode": "ideal"}, TS, seed=0)
+        python.reset()
+        compiled = make_controller({"type": kind}, {"mode": "ideal"}, TS, seed=0)
+        compiled.reset()
+        expected = python_steps(python, measured, reference)
+        got = compiled.native().steps(measured, reference)
+        assert np.isnan(got[10, 0]) and np.isnan(expected[10, 0])
+        np.testing.assert_array_equal(got, expected)  # NaN where NaN, equal elsewhere
+
+
+def test_pieces_without_a_twin_get_none():
+    class Overridden(SlidingModeController):
+        def step(self, t, measured, reference):
+            return super().step(t, measured, reference)
+
+    class Always(ExponentPolicy):
+        def __call__(self, sigma, sigma_dot):
+            return 0.5
+
+    class MySwitching(Switching):
+        pass
+
+    assert SlidingModeController(Switching(), Ts=TS).native() is not None
+    assert Overridden(Switching(), Ts=TS).native() is None
+    assert SlidingModeController(Always(), Ts=TS).native() is None
+    assert SlidingModeController(MySwitching(), Ts=TS).native() is None
+    assert make_controller({"type": "controller.pid:PositionPID"}, None, TS, seed=0).native() is None
+
+
+def test_steps_checks_its_shapes():
+    twin = make_controller({"type": "switching"}, None, TS, seed=0).native()
+    with pytest.raises(ValueError, match="n x 5"):
+        twin.steps(np.zeros((3, 4)), np.zeros((3, 4)))

@@ -1,21 +1,27 @@
 """Benchmark of the paper's switching scenario: the project's master against a plain FMPy loop.
 
-    python benchmarks/bench_paper.py [--reps 3] [--long]
+    python benchmarks/bench_paper.py [--reps 3] [--no-long]
 
 Measured in one invocation, each run in its own child process (so its peak memory is its own),
 the median of ``--reps`` repetitions (the machine is shared and noisy):
 
 * ``cosim``: :func:`cosim.run.run_scenario` on the paper switching scenario, two FMUs and the
-  controller, recording every macro step and streaming the trace CSV to disk (the fast path:
-  direct FMU calls from the native stepping kernel);
+  controller, recording every macro step and streaming the trace CSV to disk: the default path,
+  where the C stepping kernel calls the FMUs and the controller's compiled twin
+  (``controller/c/sliding_mode.c``) and runs 10 000 steps per call;
+* ``cosim-py``: the same with ``master.compiled_controller: false``: the kernel calls the FMUs,
+  Python calls the controller's ``step`` at every sample;
 * ``fmpy``: the same system stepped by a plain loop of FMPy's ``FMU2Slave.setReal`` /
-  ``doStep`` / ``getReal`` from Python with the same controller, recording every step in memory
-  (no CSV, which favours it); its energy must equal ours bit for bit (same system, same order).
+  ``doStep`` / ``getReal`` from Python with the same (Python) controller, recording every step in
+  memory (no CSV, which favours it). This is the unoptimised path: the three energies must be
+  equal bit for bit.
 
-It prints wall time, real-time factor and microseconds per macro step for 6 s and 60 s (and 600 s
-with ``--long``, ours only), the split per macro step into controller, each FMU and recording
-(each timed alone on the inputs the full run recorded), and the peak resident memory. Memory: the
-trace streams to disk (``keep_trace=False``), so a longer run needs no more memory.
+It prints wall time, real-time factor, microseconds per macro step and peak resident memory for
+6 s and 60 s (and 600 s, ``cosim`` only, unless ``--no-long``); then, from a 60 s ``cosim`` run
+with ``timing=True``, the split per macro step into the compiled controller, each FMU (timed by
+the C kernel around each call), the recorder and the master's own glue, and the trace writer's
+CPU on its own thread; and the Python controller's ``step`` timed alone on the same inputs.
+Memory: the trace streams to disk (``keep_trace=False``), so a longer run needs no more memory.
 """
 
 from __future__ import annotations
@@ -36,11 +42,12 @@ sys.path.insert(0, str(ROOT))
 SCENARIO = ROOT / "scenarios" / "paper" / "switching.yaml"
 
 
-def _scenario(duration: float, trace: bool):
+def _scenario(duration: float, trace: bool, compiled: bool = True):
     from cosim import scenario as sc
 
     data = sc.load(SCENARIO).resolved()
     data.update(duration=duration, output={"every": 1, "plots": False, "trace": trace})
+    data["master"] = {**data.get("master", {}), "compiled_controller": compiled}
     return sc.from_data(data)
 
 
@@ -48,17 +55,22 @@ def _peak_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
-def child_cosim(duration: float) -> dict:
+def child_cosim(duration: float, compiled: bool = True, timing: bool = False) -> dict:
     from cosim.run import run_scenario
 
-    s = _scenario(duration, trace=True)
+    s = _scenario(duration, trace=True, compiled=compiled)
     with tempfile.TemporaryDirectory() as out:
         t0 = time.perf_counter()
-        result = run_scenario(s, out, keep_trace=False)
+        result = run_scenario(s, out, keep_trace=False, timing=timing)
         wall = time.perf_counter() - t0
         size = (Path(out) / "trace.csv").stat().st_size
     return {"wall": wall, "steps": s.n_steps, "peak_mb": _peak_mb(), "energy": result.metrics["energy"],
-            "trace_mb": size / 1e6, "status": result.status}
+            "trace_mb": size / 1e6, "status": result.status, "loop_wall": result.metrics["wall_s"],
+            "timings": result.metrics.get("timings_s")}
+
+
+def child_cosim_py(duration: float) -> dict:
+    return child_cosim(duration, compiled=False)
 
 
 def child_fmpy(duration: float) -> dict:
@@ -128,17 +140,15 @@ def child_fmpy(duration: float) -> dict:
 
 
 def child_split(duration: float) -> dict:
-    """Each part alone, on the inputs a full run recorded: controller, bench FMU, PID FMU, recorder."""
-    import numpy as np
-
+    """The parts of a full run, timed inside it, and the Python controller's step timed alone."""
     from controller.base import Measurement, Reference
-    from cosim.recorder import CHUNK, Recorder
-    from cosim.run import build_master, default_slaves, make_controller, position_reference, run_scenario
+    from cosim.run import make_controller, position_reference, run_scenario
 
+    full = child_cosim(duration, timing=True)
+    n = full["steps"]
+    parts = {name: seconds / n * 1e6 for name, seconds in full["timings"].items()}
     s = _scenario(duration, trace=False)
     tr = run_scenario(s, None).trace
-    n = s.n_steps
-    out = {}
     c = make_controller(s)
     c.reset()
     ref = position_reference(s).T.tolist()
@@ -146,31 +156,9 @@ def child_split(duration: float) -> dict:
     t0 = time.perf_counter()
     for k in range(n):
         c.step(k * s.step, Measurement._make(meas[k]), Reference._make(ref[k]))
-    out["controller"] = (time.perf_counter() - t0) / n * 1e6
-    bench, pid = default_slaves(s)
-    bench.setup(0.0, dict(s.bench))
-    pid.setup(0.0, {})
-    for slave, inputs, name in ((pid, ("F_ref", "F_ext"), "load_pid FMU"), (bench, ("u", "u_load"), "bench FMU")):
-        values = list(zip(*(tr[k].tolist() for k in inputs)))
-        t0 = time.perf_counter()
-        for k in range(n):
-            slave.set_inputs(values[k])
-            slave.do_step(k * s.step, s.step)
-            slave.get_outputs()
-        out[name] = (time.perf_counter() - t0) / n * 1e6
-        slave.terminate()
-    bench, pid = default_slaves(s)
-    master, y_ref, columns = build_master(s, bench, pid, c)
-    n_bus = len(master.signals)
-    rows = np.random.default_rng(0).standard_normal((CHUNK, n_bus + 4))
-    with tempfile.TemporaryDirectory() as tmp:
-        rec = Recorder(step=s.step, columns=columns, reference=y_ref, csv_path=Path(tmp) / "t.csv", keep=False)
-        t0 = time.perf_counter()
-        for _ in range(n // CHUNK):
-            rec.observe_rows(rows, n_bus)
-        rec.close()
-        out["recording (with CSV)"] = (time.perf_counter() - t0) / n * 1e6
-    return out
+    python_step = (time.perf_counter() - t0) / n * 1e6
+    return {"parts": parts, "loop_us": full["loop_wall"] / n * 1e6, "wall_us": full["wall"] / n * 1e6,
+            "python_step_us": python_step}
 
 
 def _child(kind: str, duration: float) -> dict:
@@ -181,40 +169,62 @@ def _child(kind: str, duration: float) -> dict:
     return json.loads(proc.stdout.strip().splitlines()[-1])
 
 
+KERNEL_PARTS = ("controller", "load_pid", "bench")
+LABELS = {"controller": "controller (compiled)", "load_pid": "load_pid FMU", "bench": "bench FMU"}
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--reps", type=int, default=3, help="repetitions; the median is printed")
-    p.add_argument("--long", action="store_true", help="also 600 s (ours only; about a minute a repetition)")
+    p.add_argument("--no-long", action="store_true", help="skip the 600 s runs")
     p.add_argument("--child", nargs=2, metavar=("KIND", "DURATION"), help=argparse.SUPPRESS)
     args = p.parse_args()
+    children = {"cosim": child_cosim, "cosim-py": child_cosim_py, "fmpy": child_fmpy, "split": child_split}
     if args.child:
         kind, duration = args.child[0], float(args.child[1])
-        print(json.dumps({"cosim": child_cosim, "fmpy": child_fmpy, "split": child_split}[kind](duration)))
+        print(json.dumps(children[kind](duration)))
         return
     from fmu_plant.build import build_all
 
     build_all()
     print(f"paper switching scenario, median of {args.reps} (each run in its own process)\n")
-    print(f"{'path':<8} {'simulated':>9} {'wall (s)':>9} {'x real time':>12} {'us/step':>8} {'peak MB':>8}")
+    print(f"{'path':<9} {'simulated':>9} {'wall (s)':>9} {'x real time':>12} {'us/step':>8} {'peak MB':>8}")
     results = {}
-    for duration in (6.0, 60.0, *((600.0,) if args.long else ())):
-        for kind in ("cosim", "fmpy") if duration < 600 else ("cosim",):
-            runs = [_child(kind, duration) for _ in range(args.reps if duration < 600 else 1)]
+    for duration in (6.0, 60.0, *(() if args.no_long else (600.0,))):
+        for kind in ("cosim", "cosim-py", "fmpy") if duration < 600 else ("cosim",):
+            runs = [_child(kind, duration) for _ in range(args.reps)]
             wall = statistics.median(r["wall"] for r in runs)
             peak = statistics.median(r["peak_mb"] for r in runs)
             results[(kind, duration)] = (wall, runs[0])
-            print(f"{kind:<8} {duration:>8.0f}s {wall:>9.3f} {duration / wall:>12.1f} "
+            print(f"{kind:<9} {duration:>8.0f}s {wall:>9.3f} {duration / wall:>12.1f} "
                   f"{wall / runs[0]['steps'] * 1e6:>8.2f} {peak:>8.0f}")
-    ratio = results[("fmpy", 60.0)][0] / results[("cosim", 60.0)][0]
-    same = results[("fmpy", 60.0)][1]["energy"] == results[("cosim", 60.0)][1]["energy"]
-    print(f"\ncosim vs plain FMPy loop at 60 s: {ratio:.2f}x faster; energies equal bit for bit: {same}")
-    print(f"trace CSV of the 60 s run: {results[('cosim', 60.0)][1]['trace_mb']:.0f} MB, streamed to disk")
+    ours, plain = results[("cosim", 60.0)], results[("fmpy", 60.0)]
+    energies = {kind: results[(kind, 60.0)][1]["energy"] for kind in ("cosim", "cosim-py", "fmpy")}
+    print(f"\ncosim vs plain FMPy loop at 60 s: {plain[0] / ours[0]:.2f}x faster "
+          f"(cosim-py: {plain[0] / results[('cosim-py', 60.0)][0]:.2f}x)")
+    print(f"energies of the three paths equal bit for bit: {len(set(energies.values())) == 1} ({energies['cosim']!r})")
+    print(f"trace CSV of the 60 s run: {ours[1]['trace_mb']:.0f} MB, streamed to disk")
+    for (d0, d1) in ((6.0, 60.0), (60.0, 600.0)):
+        if ("cosim", d1) in results:  # linear cost: wall = fixed + per step * steps
+            w0, w1 = results[("cosim", d0)][0], results[("cosim", d1)][0]
+            n0, n1 = results[("cosim", d0)][1]["steps"], results[("cosim", d1)][1]["steps"]
+            per_step = (w1 - w0) / (n1 - n0)
+            print(f"cosim from {d0:.0f} s to {d1:.0f} s: {per_step * 1e6:.2f} us per added step, "
+                  f"fixed cost {w0 - per_step * n0:.2f} s")
     split = _child("split", 60.0)
-    print("\nper macro step, each part timed alone on the recorded inputs (60 s):")
-    for name, us in split.items():
-        print(f"  {name:<22} {us:6.2f} us")
-    total = results[("cosim", 60.0)][0] / 300_000 * 1e6
-    print(f"  {'sum of the parts':<22} {sum(split.values()):6.2f} us (the full run: {total:.2f} us)")
+    parts = split["parts"]
+    kernel = sum(parts[k] for k in KERNEL_PARTS)
+    print("\nper macro step, timed inside a 60 s cosim run (timing on: about 0.3 us of clock reads a step):")
+    for name in KERNEL_PARTS:
+        print(f"  {LABELS[name]:<38} {parts[name]:6.2f} us")
+    print(f"  {'recorder (metrics, queueing the CSV)':<38} {parts['recorder']:6.2f} us")
+    glue = split["loop_us"] - kernel - parts["recorder"]
+    print(f"  {'master glue (rest of the loop)':<38} {glue:6.2f} us")
+    print(f"  {'= the master loop':<38} {split['loop_us']:6.2f} us")
+    print(f"  {'waiting for the trace writer':<38} {parts['waiting for the trace writer']:6.2f} us")
+    print(f"  {'whole run_scenario':<38} {split['wall_us']:6.2f} us")
+    print(f"  {'trace writer (2nd thread, CPU)':<38} {parts['trace writer (its own thread, CPU)']:6.2f} us")
+    print(f"  {'Python controller step, alone':<38} {split['python_step_us']:6.2f} us (what compiling it saves)")
 
 
 if __name__ == "__main__":

@@ -18,6 +18,7 @@ Metrics (SPEC 5), over the samples ``k = 0 .. N-1``:
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -56,13 +57,17 @@ class TraceWriter:
         self._file.write((",".join(columns) + "\n").encode("ascii"))
         self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="trace-writer")
         self._pending: list = []
+        #: CPU seconds the writer thread has spent formatting and writing (for the benchmark).
+        self.cpu_s = 0.0
 
     def _write(self, columns: list[np.ndarray]) -> None:
         import pyarrow as pa
         import pyarrow.csv as pa_csv
 
+        start = time.thread_time()
         arrow = pa.table(dict(zip(self.columns, columns)))  # contiguous columns: wrapped, not copied
         pa_csv.write_csv(arrow, self._file, pa_csv.WriteOptions(include_header=False))
+        self.cpu_s += time.thread_time() - start  # one writer thread: no race
 
     #: Chunks queued at most; past that, append waits, so memory stays flat if the disk is slow.
     MAX_PENDING = 4
@@ -151,6 +156,11 @@ class Recorder:
     _k0: int = 0
     _chunks: list[np.ndarray] = field(default_factory=list)
     _writer: TraceWriter | None = None
+    #: seconds spent in the recorder by the master's thread, and by the trace writer's (CPU), and
+    #: waiting at :meth:`close` for the writer to finish (for the benchmark's split)
+    busy_s: float = 0.0
+    writer_cpu_s: float = 0.0
+    close_wait_s: float = 0.0
 
     def __post_init__(self) -> None:
         missing = [c for c in TRACE_COLUMNS if c not in self.columns and c not in ("time", "e")]
@@ -168,9 +178,11 @@ class Recorder:
     def observe_rows(self, rows: np.ndarray, n_bus: int) -> None:
         """A block of steps at once (from the native kernel): each row is the bus at ``t_k``
         followed by the inputs given to the slaves. Blocks come in chunks of ``CHUNK`` steps."""
+        start = time.perf_counter()
         self.flush()
         if rows.shape[0]:
             self._fold(rows[:, :n_bus], rows[:, n_bus:])
+        self.busy_s += time.perf_counter() - start
 
     def flush(self) -> None:
         """Fold the buffered rows into the metrics and the trace."""
@@ -201,8 +213,13 @@ class Recorder:
     def close(self) -> None:
         self.flush()
         if self._writer is not None:
-            self._writer.close()
-            self._writer = None
+            start = time.perf_counter()
+            try:
+                self._writer.close()
+            finally:
+                self.close_wait_s = time.perf_counter() - start
+                self.writer_cpu_s = self._writer.cpu_s
+                self._writer = None
 
     @property
     def steps(self) -> int:

@@ -92,12 +92,20 @@ def sampled(signal: PiecewiseSine, step: float, order: int) -> Chunks:
     """The signal (and ``order`` derivatives) at ``t_k = k*step``, computed chunk by chunk.
 
     Evaluating one chunk at a time keeps memory flat in the run length; the values are the same,
-    element by element, as evaluating the whole run at once.
+    element by element, as evaluating the whole run at once. The last chunk is kept, since the
+    master (for the controller) and the recorder (for the trace) ask for the same one in turn;
+    the array returned is read-only, so that sharing it is safe.
     """
+    last: dict[tuple[int, int], np.ndarray] = {}
 
     def chunk(k0: int, k1: int) -> np.ndarray:
-        values = signal.evaluate(np.arange(k0, k1) * step, order)
-        return values[0] if order == 0 else values
+        if (k0, k1) not in last:
+            values = signal.evaluate(np.arange(k0, k1) * step, order)
+            values = values[0] if order == 0 else values
+            values.flags.writeable = False
+            last.clear()
+            last[(k0, k1)] = values
+        return last[(k0, k1)]
 
     return chunk
 

@@ -168,12 +168,17 @@ def run_scenario(
     progress: Callable[[int], None] | None = None,
     plots: bool | None = None,
     keep_trace: bool = True,
+    timing: bool = False,
 ) -> RunResult:
     """Run ``scenario``; write its results into ``out_dir`` when given (see the module doc).
 
     ``keep_trace``: keep the recorded trace in memory (``RunResult.trace``) as well as on disk
     (the default). With ``keep_trace=False`` and an output folder, the trace only streams to
     ``trace.csv``: memory stays flat in the run length, and no figures are drawn.
+
+    ``timing``: sum the time spent in each part (the compiled controller and each FMU, timed by
+    the C kernel, then the recorder and the trace writer) into ``metrics["timings_s"]``; the clock
+    reads cost about 0.3 us a step.
     """
     out = Path(out_dir) if out_dir is not None else None
     if out is not None:
@@ -181,6 +186,7 @@ def run_scenario(
     controller = controller or make_controller(scenario)
     bench, pid = slaves or default_slaves(scenario)
     master, y_ref, columns = build_master(scenario, bench, pid, controller)
+    master.timing = timing
     part = out / f".trace.csv.{os.getpid()}.part" if out is not None and scenario.output.trace else None
     draw = plots if plots is not None else scenario.output.plots
     keep_trace = keep_trace is not False or out is None
@@ -221,6 +227,13 @@ def run_scenario(
         "scenario": scenario.name,
         "python": platform.python_version(),
     }
+    if timing:  # where the time went, in seconds (the C kernel's parts, then the recorder's)
+        metrics["timings_s"] = {
+            **{name: float(v) for name, v in master.timings.items()},
+            "recorder": recorder.busy_s,
+            "trace writer (its own thread, CPU)": recorder.writer_cpu_s,
+            "waiting for the trace writer": recorder.close_wait_s,
+        }
     metrics = {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in metrics.items()}
     result = RunResult(scenario, recorder.trace(), metrics, status, error, out)
     if out is not None:

@@ -13,7 +13,8 @@ continuous exponent ``alpha``, the differentiator's ``z0, z1, z2``). The sensor 
 Python's: :meth:`NativeSlidingMode.begin_chunk` draws the next samples from the controller's own
 :class:`~controller.sensing.Sensing` generators, the same numbers in the same order.
 :meth:`NativeSlidingMode.write_back` copies the C state back, so that after a run the Python
-controller is where the Python loop would have left it.
+controller is where the Python loop would have left it (except for the noise streams after a run
+stopped midway: they are at the end of the chunk drawn).
 
 Only the built-in pieces have a twin: a subclass that overrides ``step``, a policy or sensing
 chain of another class gets ``None`` from :meth:`~SlidingModeController.native`, and the master
@@ -60,7 +61,7 @@ class _State(ctypes.Structure):
         ("started", c_int),
         ("corrupts", c_int),
         ("noise_y", POINTER(c_double)), ("noise_pP", POINTER(c_double)), ("noise_pN", POINTER(c_double)),
-        ("i_noise", c_size_t),
+        ("i_noise", c_size_t), ("n_noise", c_size_t),
         ("y_quant", c_double), ("p_quant", c_double),
     ]  # fmt: skip
 
@@ -123,7 +124,7 @@ class NativeSlidingMode:
         st.corrupts = int(sensing._corrupts)
         st.y_quant, st.p_quant = sensing.y_quant, sensing.p_quant
         self._state = st
-        self._noise = np.zeros((3, 1))
+        self._noise = np.zeros((3, 0))
         self._point_noise()
         #: ``void *`` of the state and ``int (*)(void *, double, const double *, const double *,
         #: double *)`` of ``smc_step``, for a C caller.
@@ -134,6 +135,7 @@ class NativeSlidingMode:
         st = self._state
         st.noise_y, st.noise_pP, st.noise_pN = (row.ctypes.data_as(POINTER(c_double)) for row in self._noise)
         st.i_noise = 0
+        st.n_noise = self._noise.shape[1] if st.corrupts else 0
 
     def begin_chunk(self, n: int) -> None:
         """Before the next ``n`` samples: draw their sensor noise from the controller's generators."""
@@ -153,12 +155,17 @@ class NativeSlidingMode:
         out = np.empty((n, 6))
         self.begin_chunk(n)
         ptr = POINTER(c_double)
-        self._lib.smc_steps(self.state, n, measured.ctypes.data_as(ptr), reference.ctypes.data_as(ptr),
-                            out.ctypes.data_as(ptr))
+        status = self._lib.smc_steps(self.state, n, measured.ctypes.data_as(ptr), reference.ctypes.data_as(ptr),
+                                     out.ctypes.data_as(ptr))
+        if status:
+            raise RuntimeError(f"the compiled controller stopped with status {status}")
         return out
 
     def write_back(self) -> None:
-        """Copy the C state (continuous ``alpha``, differentiator) into the Python controller."""
+        """Copy the C state (continuous ``alpha``, differentiator) into the Python controller.
+
+        The noise streams are where :meth:`begin_chunk` left them: at the end of the last chunk
+        drawn (after a run stopped midway, past the samples actually used)."""
         st = self._state
         policy, d = self.controller.policy, self.controller.sensing.differentiator
         if isinstance(policy, Continuous):

@@ -103,12 +103,15 @@ class LevantDifferentiator:
 def quantise(x: float, q: float) -> float:
     """``q*floor(x/q + 1/2)``: round to the nearest multiple of ``q`` (half-way rounds up).
 
-    A non-finite ``x`` passes unchanged (``floor`` would raise), so that a broken measurement
-    reaches the bench, which refuses it.
+    A non-finite ``x`` passes unchanged, and so does an ``x/q`` that overflows (``floor`` would
+    raise), as ``q*(x/q + 1/2)``: a broken measurement reaches the bench, which refuses it.
     """
     if not math.isfinite(x):
         return x
-    return q * math.floor(x / q + 0.5)
+    r = x / q + 0.5
+    if not math.isfinite(r):
+        return q * r
+    return q * math.floor(r)
 
 
 class Sensing:

@@ -12,6 +12,8 @@ from .sensing import Sensing
 if TYPE_CHECKING:
     from .native import NativeSlidingMode
 
+_NAN = float("nan")
+
 
 class SlidingModeController(Controller):
     """Sliding-mode control of the actuator's position (paper section III, SPEC 4).
@@ -142,6 +144,8 @@ class SlidingModeController(Controller):
         xN = p_N * 1e-5
         V_P = V0 + S * y
         V_N = V0 - S * y
+        if V_P == 0.0 or V_N == 0.0:  # a position beyond a chamber's end: the model has no value
+            return ControlOutput(_NAN, sigma, sigma_dot, alpha, v_hat, a_hat)
         phi_P = ((((f5 * xP + f4) * xP + f3) * xP + f2) * xP + f1) * xP + f0
         phi_N = ((((f5 * xN + f4) * xN + f3) * xN + f2) * xN + f1) * xN + f0
         Psi_nom = (
@@ -163,6 +167,8 @@ class SlidingModeController(Controller):
             ) / V_N
         else:  # nu = 0 gives u = 0 (eq. 5); a NaN nu stays NaN for the bench to refuse
             return ControlOutput(nu * 0.0, sigma, sigma_dot, alpha, v_hat, a_hat)
+        if Phi_nom == 0.0:  # only for non-finite measurements (volumes of infinite size)
+            return ControlOutput(_NAN, sigma, sigma_dot, alpha, v_hat, a_hat)
         u = nu / Phi_nom
         if u > u_max:
             u = u_max

@@ -26,6 +26,7 @@ controller), the controller's output and the inputs each slave was given for the
 from __future__ import annotations
 
 import signal
+import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from operator import itemgetter
@@ -154,6 +155,7 @@ class Master:
         observers have seen every completed step.
         """
         parameters = parameters or {}
+        self.timings = {}
         for name in parameters:
             if all(s.name != name for s in self.slaves):
                 raise ValueError(f"parameters given for unknown slave {name!r}")
@@ -318,9 +320,8 @@ class Master:
                         sources=[i for i, _ in src])
         bus = kernel.bus
         bus[:] = bus_list
-        twin = ctrl.controller.native() if ctrl is not None and self.compiled_controller else None
+        twin = self._compiled_twin(ctrl)
         kernel.set_timing(self.timing)
-        self.timings = {}
         if twin is not None:
             kernel.set_controller(twin, ctrl.measured, ctrl.outputs[0])
         try:
@@ -334,6 +335,20 @@ class Master:
                 names = ["controller", *(s.name for s in self.slaves)]
                 self.timings = {n: ns * 1e-9 for n, ns in zip(names, kernel.ns) if n != "controller" or twin}
 
+    def _compiled_twin(self, ctrl):
+        """The controller's compiled twin, if asked for and it has one. One that cannot be built
+        (no compiler, a compile error) leaves the controller to Python, with a warning."""
+        native = getattr(ctrl.controller, "native", None) if ctrl is not None else None
+        if not self.compiled_controller or native is None:
+            return None
+        from fmu_plant.build import BuildError
+
+        try:
+            return native()
+        except BuildError as exc:
+            warnings.warn(f"the controller runs in Python: {exc}", RuntimeWarning, stacklevel=3)
+            return None
+
     def _steps_python_controller(self, kernel, n_steps, src, ctrl, observers, progress, stop) -> int:
         """The macro steps with the controller called from Python: one kernel call per step."""
         h, t0 = self.step, self.start_time
@@ -346,7 +361,8 @@ class Master:
         control_step = ctrl.controller.step
 
         def hand_over(n_rows: int) -> None:
-            kernel.rows[:n_rows, c0:c1] = controls[:n_rows]
+            if n_rows:
+                kernel.rows[:n_rows, c0:c1] = controls[:n_rows]
             for obs in observers:
                 obs.observe_rows(kernel.rows[:n_rows], kernel.n_bus)
             controls.clear()
@@ -359,7 +375,11 @@ class Master:
             kernel.load_chunk([v(k0, k1) for _, v in src], k0, k1)
             for k in range(k0, k1):
                 t = t0 + k * h
-                out = control_step(t, make_measurement(measure(bus)), make_reference(ref_rows[k - k0]))
+                try:
+                    out = control_step(t, make_measurement(measure(bus)), make_reference(ref_rows[k - k0]))
+                except Exception:  # a user controller's error: the steps before it are kept
+                    hand_over(k - k0)
+                    raise
                 bus[c0] = out[0]
                 controls.append(out)
                 if call(context, k - k0):
@@ -395,8 +415,10 @@ class Master:
                 obs.observe_rows(kernel.rows[:done], kernel.n_bus)
             if status:
                 index, what = kernel.failure()
-                slave = self.slaves[index]
                 t = self.start_time + (k0 + done) * self.step
+                if index < 0:
+                    raise RuntimeError(f"{what} failed with status {status} at t = {t:.9g} s")
+                slave = self.slaves[index]
                 exc = SlaveError(f"{slave.name}: {what} failed at t = {t:.9g} s{slave._last_message()}")
                 exc.steps_done = k0 + done  # type: ignore[attr-defined]
                 raise exc

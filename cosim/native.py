@@ -80,7 +80,7 @@ def library() -> ctypes.CDLL:
 class Kernel:
     """The kernel bound to a set of slaves, a bus and a block of rows to record into."""
 
-    CALLS = ("fmi2SetReal", "fmi2DoStep", "fmi2GetReal")
+    CALLS = ("fmi2SetReal", "fmi2DoStep", "fmi2GetReal", "the compiled controller")
 
     def __init__(self, slaves, plans, out_first, n_bus: int, t0: float, h: float, jacobi: bool, block: int,
                  sources: list[int] = ()) -> None:
@@ -154,5 +154,6 @@ class Kernel:
         return status, done.value
 
     def failure(self) -> tuple[int, str]:
-        """The slave index and the FMI call of the last failure."""
+        """The slave index and the FMI call of the last failure (``-1`` and "the compiled
+        controller" when the controller stopped the run)."""
         return self._ctx.failed_slave, self.CALLS[self._ctx.failed_call]

@@ -36,7 +36,7 @@ typedef struct {
     /* sensing: noise samples of the current chunk (already scaled), quantisation steps */
     int corrupts;
     const double *noise_y, *noise_pP, *noise_pN;
-    size_t i_noise;
+    size_t i_noise, n_noise; /* the next sample, and how many were drawn */
     double y_quant, p_quant;
 } smc_state;
 
@@ -80,8 +80,11 @@ static double exponent(smc_state *c, double sigma, double sigma_dot) {
 
 /* q*floor(x/q + 1/2); a non-finite x passes unchanged */
 static double quantise(double x, double q) {
+    double r;
     if (!isfinite(x)) return x;
-    return q * floor(x / q + 0.5);
+    r = x / q + 0.5;
+    if (!isfinite(r)) return q * r;
+    return q * floor(r);
 }
 
 /* Second-order Levant differentiator, explicit Euler with the Livne-Levant Taylor term:
@@ -115,7 +118,8 @@ static double horner(const double *k, double x) {
 }
 
 /* One sample: measured = the bench's true (y, v, a, p_P, p_N), reference = (y_ref, dy_ref,
- * ddy_ref, dddy_ref); out = (u, sigma, sigma_dot, alpha, v_hat, a_hat). Returns 0. */
+ * ddy_ref, dddy_ref); out = (u, sigma, sigma_dot, alpha, v_hat, a_hat). Returns 0, or 1 when
+ * the sensor noise of this sample was not drawn (see NativeSlidingMode.begin_chunk). */
 int smc_step(void *state, double t, const double *measured, const double *reference, double *out) {
     smc_state *c = (smc_state *)state;
     double y = measured[0], v_hat = measured[1], a_hat = measured[2];
@@ -126,6 +130,7 @@ int smc_step(void *state, double t, const double *measured, const double *refere
     (void)t;
 
     if (c->corrupts) { /* sensor noise, then quantisation */
+        if (c->i_noise >= c->n_noise) return 1; /* no noise drawn for this sample */
         i = c->i_noise++;
         y = y + c->noise_y[i];
         p_P = p_P + c->noise_pP[i];
@@ -148,20 +153,28 @@ int smc_step(void *state, double t, const double *measured, const double *refere
     xN = p_N * 1e-5;
     V_P = c->V0 + c->S * y;
     V_N = c->V0 - c->S * y;
-    Psi_nom = horner(c->phi, xP) / V_P - horner(c->phi, xN) / V_N - c->c_v * v_hat * (p_P / V_P + p_N / V_N) +
-              c->c_f * (c->S * (p_P - p_N) - c->b_v * v_hat) - dddy_ref - c->lam * ddy_ref;
-    nu = omega - Psi_nom; /* eq. (5) */
     out[1] = sigma;
     out[2] = sigma_dot;
     out[3] = alpha;
     out[4] = v_hat;
     out[5] = a_hat;
+    if (V_P == 0.0 || V_N == 0.0) { /* a position beyond a chamber's end: the model has no value */
+        out[0] = NAN;
+        return 0;
+    }
+    Psi_nom = horner(c->phi, xP) / V_P - horner(c->phi, xN) / V_N - c->c_v * v_hat * (p_P / V_P + p_N / V_N) +
+              c->c_f * (c->S * (p_P - p_N) - c->b_v * v_hat) - dddy_ref - c->lam * ddy_ref;
+    nu = omega - Psi_nom; /* eq. (5) */
     if (nu > 0.0)
         Phi_nom = horner(c->plus, xP) / V_P + horner(c->minus, xN) / V_N;
     else if (nu < 0.0)
         Phi_nom = horner(c->minus, xP) / V_P + horner(c->plus, xN) / V_N;
     else {
         out[0] = nu * 0.0;
+        return 0;
+    }
+    if (Phi_nom == 0.0) { /* only for non-finite measurements (volumes of infinite size) */
+        out[0] = NAN;
         return 0;
     }
     u = nu / Phi_nom;
@@ -177,6 +190,8 @@ int smc_step(void *state, double t, const double *measured, const double *refere
  * reference n x 4, out n x 6, row-major. */
 int smc_steps(void *state, size_t n, const double *measured, const double *reference, double *out) {
     size_t k;
-    for (k = 0; k < n; k++) smc_step(state, 0.0, measured + 5 * k, reference + 4 * k, out + 6 * k);
+    int status;
+    for (k = 0; k < n; k++)
+        if ((status = smc_step(state, 0.0, measured + 5 * k, reference + 4 * k, out + 6 * k)) != 0) return status;
     return 0;
 }

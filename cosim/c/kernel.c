@@ -62,7 +62,7 @@ typedef struct {
     const double *source_values; /* n_sources x chunk values, one row per source */
     size_t chunk;
     int failed_slave;
-    int failed_call; /* 0 set, 1 step, 2 get */
+    int failed_call; /* 0 set, 1 step, 2 get, 3 the controller (failed_slave = -1) */
     /* the compiled controller, or NULL */
     control_fn control;
     void *control_state;
@@ -118,14 +118,21 @@ static int step(cosim_context *ctx, size_t i, double t) {
     return status > FMI2_WARNING ? fail(ctx, i, 1, status) : 0;
 }
 
-/* The compiled controller at step `row` of the chunk: measurements from the bus, outputs onto it. */
-static void control(cosim_context *ctx, size_t row, double t) {
+/* The compiled controller at step `row` of the chunk: measurements from the bus, outputs onto it.
+ * A non-zero status from it stops the run (failed_slave = -1, failed_call = 3). */
+static int control(cosim_context *ctx, size_t row, double t) {
     double measured[5];
     size_t j;
+    int status;
     double t0 = ctx->timing ? now_ns() : 0.0;
     for (j = 0; j < 5; j++) measured[j] = ctx->bus[ctx->measured_index[j]];
-    ctx->control(ctx->control_state, t, measured, ctx->reference + 4 * row, ctx->bus + ctx->control_first);
+    status = ctx->control(ctx->control_state, t, measured, ctx->reference + 4 * row, ctx->bus + ctx->control_first);
     if (ctx->timing) ctx->ns[0] += now_ns() - t0;
+    if (status != 0) {
+        ctx->failed_slave = -1;
+        ctx->failed_call = 3;
+    }
+    return status;
 }
 
 static int macro_step(cosim_context *ctx, size_t row, int with_control) {
@@ -136,7 +143,7 @@ static int macro_step(cosim_context *ctx, size_t row, int with_control) {
     int status;
     for (i = 0; i < ctx->n_sources; i++)
         ctx->bus[ctx->source_index[i]] = ctx->source_values[i * ctx->chunk + row];
-    if (with_control) control(ctx, row, t);
+    if (with_control && (status = control(ctx, row, t)) != 0) return status;
     if (!ctx->jacobi) {
         memcpy(record, ctx->bus, ctx->n_bus * sizeof(double));
         for (i = 0; i < ctx->n_slaves; i++) {

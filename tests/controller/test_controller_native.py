@@ -44,8 +44,12 @@ def python_steps(controller, measured: np.ndarray, reference: np.ndarray) -> np.
 
 
 def same_bits(a: np.ndarray, b: np.ndarray) -> None:
+    """Equal bit for bit (so +0.0 and -0.0 differ), NaN where NaN (a NaN's sign bit is not
+    reproducible, not even by Python from one call to the next)."""
     assert a.shape == b.shape
-    np.testing.assert_array_equal(a.view(np.uint64), b.view(np.uint64))
+    nan = np.isnan(a)
+    np.testing.assert_array_equal(nan, np.isnan(b))
+    np.testing.assert_array_equal(a[~nan].view(np.uint64), b[~nan].view(np.uint64))
 
 
 @pytest.mark.parametrize("sensing", SENSING, ids=list(SENSING))
@@ -94,6 +98,39 @@ def test_non_finite_measurements_stay_non_finite():
         got = compiled.native().steps(measured, reference)
         assert np.isnan(got[10, 0]) and np.isnan(expected[10, 0])
         np.testing.assert_array_equal(got, expected)  # NaN where NaN, equal elsewhere
+
+
+def test_both_are_total_beyond_the_chambers_and_on_overflowing_quantisation():
+    from controller.nominal import nominal_model
+
+    m = nominal_model()
+    measured, reference = samples(8)
+    measured[1, 0] = m.V0 / m.S  # chamber N of zero volume
+    measured[2, 0] = -m.V0 / m.S  # chamber P of zero volume
+    measured[3, 0] = np.inf  # volumes of infinite size: Phi_nom = 0
+    measured[4, 0] = 1e308  # x/q overflows in the quantiser
+    for sensing in ({"mode": "ideal"}, {"mode": "ideal", "y_quant": 1e-6}, {"y_quant": 1e-6}):
+        python = make_controller({"type": "switching"}, sensing, TS, seed=0)
+        python.reset()
+        compiled = make_controller({"type": "switching"}, sensing, TS, seed=0)
+        compiled.reset()
+        expected = python_steps(python, measured, reference)  # no ZeroDivisionError, no OverflowError
+        same_bits(compiled.native().steps(measured, reference), expected)
+        if sensing == {"mode": "ideal"}:
+            assert np.isnan(expected[1:4, 0]).all() and np.isfinite(expected[[0, 5, 6, 7], 0]).all()
+
+
+def test_the_twin_refuses_a_sample_without_its_noise():
+    import ctypes
+
+    twin = make_controller({"type": "switching"}, {"y_noise": 1e-6}, TS, seed=0).native()
+    measured, reference = samples(3)
+    twin.begin_chunk(2)  # noise for 2 samples only
+    out = np.zeros((3, 6))
+    ptr = ctypes.POINTER(ctypes.c_double)
+    status = twin._lib.smc_steps(twin.state, 3, np.ascontiguousarray(measured).ctypes.data_as(ptr),
+                                 np.ascontiguousarray(reference).ctypes.data_as(ptr), out.ctypes.data_as(ptr))
+    assert status == 1 and np.all(out[2] == 0.0) and np.all(out[:2, 1] != 0.0)  # stopped at the third
 
 
 def test_pieces_without_a_twin_get_none():

@@ -76,29 +76,76 @@ def test_a_failing_fmu_fails_the_run_with_its_reason(tmp_path):
     assert metrics["status"] == "failed" and metrics["error"] == result.error
 
 
+def same_bits(a: np.ndarray, b: np.ndarray, name: str) -> None:
+    """Equal bit for bit (so +0.0 and -0.0 differ), NaN where NaN."""
+    nan = np.isnan(a)
+    np.testing.assert_array_equal(nan, np.isnan(b), err_msg=name)
+    np.testing.assert_array_equal(a[~nan].view(np.uint64), b[~nan].view(np.uint64), err_msg=name)
+
+
 @pytest.mark.parametrize(
-    ("order", "law", "sensing"),
+    ("order", "law", "sensing", "duration"),
     [
-        ("gauss-seidel", "switching", {}),
-        ("jacobi", "switching", {}),
-        ("gauss-seidel", "continuous", {"y_noise": 2e-6, "p_quant": 50.0}),
-        ("jacobi", "twisting", {"mode": "ideal", "p_noise": 100.0}),
+        ("gauss-seidel", "switching", {}, 2.5),  # 12 500 steps: across a chunk of the C kernel
+        ("jacobi", "switching", {}, 1.0),
+        ("gauss-seidel", "continuous", {"y_noise": 2e-6, "p_quant": 50.0}, 2.5),
+        ("jacobi", "twisting", {"mode": "ideal", "p_noise": 100.0}, 1.0),
     ],
 )
-def test_fast_paths_are_bit_identical_to_plain_fmpy(order, law, sensing):
+def test_fast_paths_are_bit_identical_to_plain_fmpy(order, law, sensing, duration):
     # three paths: C kernel + compiled controller (the default), C kernel + Python controller,
     # and the unoptimised one: FMPy's FMU2Slave stepped by the Python loop with the Python controller
-    s = short(master={"order": order}, controller={"type": law}, sensing=sensing)
-    fast = run_scenario(s, None)
-    python_law = run_scenario(short(master={"order": order, "compiled_controller": False},
-                                    controller={"type": law}, sensing=sensing), None)
-    plain = run_scenario(s, None, slaves=default_slaves(s, slave_class=FMUSlave))
+    def scenario(compiled: bool) -> sc.Scenario:
+        return short(master={"order": order, "compiled_controller": compiled}, controller={"type": law},
+                     sensing=sensing, duration=duration)
+
+    fast = run_scenario(scenario(True), None, timing=True)
+    python_law = run_scenario(scenario(False), None, timing=True)
+    plain = run_scenario(scenario(True), None, slaves=default_slaves(scenario(True), slave_class=FMUSlave))
     assert fast.ok and python_law.ok and plain.ok
+    assert "controller" in fast.metrics["timings_s"]  # the kernel did call the compiled twin
+    assert "controller" not in python_law.metrics["timings_s"]
     for c in TRACE_COLUMNS:
-        np.testing.assert_array_equal(fast.trace[c], plain.trace[c], err_msg=c)
-        np.testing.assert_array_equal(python_law.trace[c], plain.trace[c], err_msg=c)
+        same_bits(fast.trace[c], plain.trace[c], c)
+        same_bits(python_law.trace[c], plain.trace[c], c)
     assert fast.metrics["energy"] == python_law.metrics["energy"] == plain.metrics["energy"]
+    assert fast.trace["time"].size == round(duration / 2e-4)
     assert 0.0 < np.mean(plain.trace["alpha"]) < 1.0 or law == "twisting"
+
+
+class FailingController:
+    """A user controller that commands 0 V, then NaN (which the bench refuses) or raises, at one step."""
+
+    Ts = 2e-4
+
+    def __init__(self, at: int, how: str) -> None:
+        self.at, self.how, self.k = at, how, 0
+
+    def reset(self) -> None:
+        self.k = 0
+
+    def step(self, t, measured, reference):
+        from controller.base import ControlOutput
+
+        k, self.k = self.k, self.k + 1
+        if k == self.at:
+            if self.how == "raise":
+                raise ArithmeticError(f"broken at step {k}")
+            return ControlOutput(float("nan"))
+        return ControlOutput(0.0)
+
+
+@pytest.mark.parametrize("at", [0, 5, 10_000, 12_345])
+@pytest.mark.parametrize("how", ["nan", "raise"])
+def test_a_python_controller_failing_midway_keeps_every_step_before(at, how):
+    s = short(duration=2.6)
+    result = run_scenario(s, None, controller=FailingController(at, how))
+    assert result.status == "failed"
+    if how == "nan":
+        assert result.error.startswith(f"bench: fmi2SetReal failed at t = {at * 2e-4:.9g} s"), result.error
+    else:
+        assert result.error == f"ArithmeticError: broken at step {at}"
+    assert result.metrics["steps"] == at and result.trace["time"].size == at
 
 
 @pytest.mark.parametrize("compiled", [True, False])

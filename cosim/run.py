@@ -207,13 +207,13 @@ def run_scenario(
         status, error = "failed", str(exc)
     except Exception as exc:  # a user controller's bug or the disk: keep what was computed, say why
         status, error = "failed", f"{type(exc).__name__}: {exc}"
-    wall = time.perf_counter() - wall0
     try:
         recorder.close()
     except Exception as exc:
         status = "failed"
         error = f"{error}; " if error else ""
         error += f"writing the trace failed: {type(exc).__name__}: {exc}"
+    wall = time.perf_counter() - wall0  # the simulation and its trace written, as a user waits for them
     metrics: dict[str, Any] = {
         **recorder.sums.metrics(scenario.step),
         "status": status,

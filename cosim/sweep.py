@@ -213,7 +213,8 @@ def execute_run(data: dict[str, Any], folder: str, fmu_dir: str | None = None) -
     try:
         scenario = sc.from_data(data)
         slaves = default_slaves(scenario, Path(fmu_dir) if fmu_dir else None)
-        return run_scenario(scenario, out, slaves=slaves).metrics
+        # the trace is kept in memory only for a run's own figures (off by default in a sweep)
+        return run_scenario(scenario, out, slaves=slaves, keep_trace=scenario.output.plots).metrics
     except Exception as exc:  # one run's failure must not stop the sweep
         metrics = {"status": "failed", "error": f"{type(exc).__name__}: {exc}", "wall_s": None}
         out.mkdir(parents=True, exist_ok=True)

@@ -175,7 +175,7 @@ LABELS = {"controller": "controller (compiled)", "load_pid": "load_pid FMU", "be
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--reps", type=int, default=3, help="repetitions; the median is printed")
+    p.add_argument("--reps", type=int, default=3, help="repetitions; the median is printed (default 3)")
     p.add_argument("--no-long", action="store_true", help="skip the 600 s runs")
     p.add_argument("--child", nargs=2, metavar=("KIND", "DURATION"), help=argparse.SUPPRESS)
     args = p.parse_args()

@@ -75,13 +75,35 @@ def _summary(result) -> str:
     return "\n".join(lines)
 
 
+def _show_builds() -> None:
+    """Print what the build compiles (the FMUs, the C kernel, the compiled controller) to stderr,
+    once per process; a cached build prints nothing."""
+    import logging
+
+    from fmu_plant.build import log
+
+    if not log.handlers:
+        handler = logging.StreamHandler(sys.stderr)
+        handler.setFormatter(logging.Formatter("cosim: %(message)s"))
+        log.addHandler(handler)
+        log.setLevel(logging.INFO)
+        log.propagate = False
+
+
 def _build_fmus(force: bool = False) -> dict[str, Path]:
     from fmu_plant.build import BuildError, build_all
 
+    _show_builds()
     try:
-        return build_all(force=force)
+        paths = build_all(force=force)
+        from controller.native import library as controller_library
+        from cosim.native import library as kernel_library
+
+        kernel_library()  # compiled here rather than inside the first run's timing
+        controller_library()
+        return paths
     except BuildError as exc:
-        raise CliError(f"cosim: cannot build the FMUs: {exc}", EXIT_BUILD) from None
+        raise CliError(f"cosim: cannot build the FMUs and C kernels: {exc}", EXIT_BUILD) from None
 
 
 def cmd_run(args: argparse.Namespace) -> int:
@@ -193,7 +215,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         result = run_sweep(args.sweep, args.out, scheduler=args.scheduler, workers=args.workers,
                            in_process=args.in_process, retry_failed=args.retry_failed)
     except BuildError as exc:
-        raise CliError(f"cosim: cannot build the FMUs: {exc}", EXIT_BUILD) from None
+        raise CliError(f"cosim: cannot build the FMUs and C kernels: {exc}", EXIT_BUILD) from None
     print(summary(result))
     if result.failed:
         print(f"cosim sweep: {result.failed} of {len(result.rows)} runs failed (see sweep.csv)",

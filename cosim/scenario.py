@@ -360,8 +360,9 @@ def _read(path: Path, where: Where, chain: tuple[Path, ...] = ()) -> dict[str, A
                 "paths are relative to the scenario file)"
             )
         base = _read(base_path, where, (*chain, path.resolve()))
-        for key in ("name", "description", "extends"):
+        for key in ("name", "description", "extends"):  # a file's own: not inherited
             base.pop(key, None)
+            where.pop((key,), None)  # so that an error on them points at this file, not the base
         merged = _merge(merged, base)
     where.update(own)  # the variant's own keys point at the variant
     return _merge(merged, data)
@@ -384,6 +385,29 @@ def _clean_loc(loc: tuple[Any, ...]) -> tuple[str, ...]:
     return tuple(str(p) for p in loc if str(p) not in _UNION_TAGS and "[" not in str(p))
 
 
+def _short_repr(value: Any, limit: int = 40) -> str:
+    text = repr(value)
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def _did_you_mean(loc: tuple[str, ...]) -> str:
+    """``"; did you mean 'x'?"`` for an unknown key close to one the model at ``loc[:-1]`` has."""
+    import difflib
+    import typing
+
+    model: Any = Scenario
+    for part in loc[:-1]:
+        field = getattr(model, "model_fields", {}).get(part)
+        if field is None:
+            return ""
+        candidates = [a for a in (field.annotation, *typing.get_args(field.annotation)) if isinstance(a, type)]
+        model = next((a for a in candidates if issubclass(a, BaseModel)), None)
+        if model is None:
+            return ""
+    close = difflib.get_close_matches(loc[-1], list(getattr(model, "model_fields", {})), n=1) if loc else []
+    return f"; did you mean {close[0]!r}?" if close else ""
+
+
 def from_data(data: dict[str, Any], where: Where | None = None, source: str = "<scenario>") -> Scenario:
     """Validate plain data into a :class:`Scenario`; errors name the key path (and line, if known)."""
     where = where or {}
@@ -396,9 +420,11 @@ def from_data(data: dict[str, Any], where: Where | None = None, source: str = "<
         others = {_clean_loc(e["loc"]) for e in errors} - {loc}
         message = err["msg"].removeprefix("Value error, ")
         if err["type"] == "extra_forbidden":
-            message = "unknown key"
+            message = "unknown key" + _did_you_mean(loc)
         elif err["type"] == "missing":
             message = "required key missing"
+        elif "input" in err and "got" not in message and not isinstance(err["input"], dict | list):
+            message += f" (got {_short_repr(err['input'])})"
         if loc and loc[-1] in ("bench", "pid") and ":" in message:
             head, _, rest = message.partition(":")
             if head.strip().isidentifier():

@@ -23,6 +23,7 @@ from __future__ import annotations
 import ctypes
 import fcntl
 import hashlib
+import logging
 import os
 import shutil
 import subprocess
@@ -54,6 +55,10 @@ MODELS: dict[str, tuple[Callable[[], ModelDefinition], Path]] = {
     "ElectropneumaticBench": (bench, PACKAGE_DIR / "bench_model.py"),
     "LoadForcePID": (load_pid, PACKAGE_DIR / "pid_model.py"),
 }
+
+
+#: Says what is being built, when something is (a cached build says nothing); ``cosim`` shows it.
+log = logging.getLogger("fmu_plant.build")
 
 
 class BuildError(RuntimeError):
@@ -154,6 +159,7 @@ def build_fmu(model_id: str, out_dir: Path, force: bool = False) -> Path:
         fcntl.flock(lock, fcntl.LOCK_EX)
         if cached():  # another process built it while this one waited
             return fmu
+        log.info("building %s.fmu into %s (once: it is cached)", model_id, out_dir)
         work = Path(tempfile.mkdtemp(prefix=f".{model_id}-", dir=out_dir))
         try:
             _build_in(model_id, cc, work, fmu)
@@ -223,6 +229,7 @@ def native_library(source: Path, what: str) -> Path:
     with open(folder / ".lock", "w") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)
         if not target.exists():
+            log.info("compiling %s into %s (once: it is cached)", what, folder)
             tmp = folder / f".lib{source.stem}.{os.getpid()}.so"
             _run([*cc.split(), *NATIVE_FLAGS, "-o", str(tmp), str(source), "-lm"], what)
             os.replace(tmp, target)

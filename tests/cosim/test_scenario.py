@@ -33,8 +33,12 @@ def test_every_shipped_scenario_is_valid_and_its_resolved_form_reruns_the_same(p
         ("name: x\nstep: 0\n", ":2: step:", "greater than 0"),
         ("name: x\ncontroller:\n  type: switching\n  eps_s: -0.01\n", ":4: controller.eps_s:", "greater than 0"),
         ("name: x\ncontroller:\n  gain: 3\n", ":3: controller.gain:", "unknown key"),
-        ("name: x\nduraton: 3\n", ":2: duraton:", "unknown key"),
-        ("name: x\nduration: three\n", ":2: duration:", "valid number"),
+        ("name: x\nduraton: 3\n", ":2: duraton:", "unknown key; did you mean 'duration'?"),
+        ("name: x\nmaster:\n  compiled_controler: false\n", ":3: master.compiled_controler:",
+         "unknown key; did you mean 'compiled_controller'?"),
+        ("name: x\nmaster:\n  compiled_controller: 'yes'\n", ":3: master.compiled_controller:",
+         "valid boolean (got 'yes')"),
+        ("name: x\nduration: three\n", ":2: duration:", "valid number (got 'three')"),
         ("name: x\nbench:\n  tau_valve: 5.0e-5\n", ":3: bench.tau_valve:", "0 or at least 1e-4"),
         ("name: x\nbench:\n  flow_model: laminar\n", ":3: bench.flow_model:", "iso6358"),
         ("name: x\nbench:\n  V1: 1\n", ":3: bench.V1:", "unknown bench parameter"),
@@ -79,6 +83,9 @@ def test_extends_merges_mappings_and_points_errors_at_the_file_that_has_the_key(
     loop = write(tmp_path, "loop.yaml", "name: l\nextends: loop.yaml\n")
     with pytest.raises(sc.ScenarioError, match="circular"):
         sc.load(loop)
+    nameless = write(tmp_path, "nameless.yaml", "extends: base.yaml\nduration: 3\n")
+    with pytest.raises(sc.ScenarioError, match=r"nameless\.yaml:1: name: required key missing"):
+        sc.load(nameless)  # a name is a file's own: the error points at the variant, not the base
     missing = write(tmp_path, "missing.yaml", "name: m\nextends: nothere.yaml\n")
     with pytest.raises(sc.ScenarioError, match=r"missing\.yaml:2: extends: no such file"):
         sc.load(missing)

@@ -84,7 +84,7 @@ def test_a_bad_value_in_one_generated_run_refuses_the_whole_sweep(tmp_path):
     with pytest.raises(SweepError) as exc:
         sw.plan(path)
     assert str(exc.value) == (
-        f"{path}:6: controller.eps_s: Input should be greater than 0 "
+        f"{path}:6: controller.eps_s: Input should be greater than 0 (got -0.02) "
         f"[run 1 of {SWITCHING} (controller.eps_s=-0.02)]"
     )
 

@@ -13,14 +13,15 @@ the median of ``--reps`` repetitions (the machine is shared and noisy):
   Python calls the controller's ``step`` at every sample;
 * ``fmpy``: the same system stepped by a plain loop of FMPy's ``FMU2Slave.setReal`` /
   ``doStep`` / ``getReal`` from Python with the same (Python) controller, recording every step in
-  memory (no CSV, which favours it). This is the unoptimised path: the three energies must be
-  equal bit for bit.
+  memory (no CSV) with its clock started after the FMUs are loaded, both of which favour it.
+  This is the unoptimised path: the three energies must be equal bit for bit.
 
 It prints wall time, real-time factor, microseconds per macro step and peak resident memory for
 6 s and 60 s (and 600 s, ``cosim`` only, unless ``--no-long``); then, from a 60 s ``cosim`` run
 with ``timing=True``, the split per macro step into the compiled controller, each FMU (timed by
 the C kernel around each call), the recorder and the master's own glue, and the trace writer's
-CPU on its own thread; and the Python controller's ``step`` timed alone on the same inputs.
+CPU on its own thread; the Python controller's ``step`` timed alone on the same inputs; and the
+same split of the plain FMPy loop, from a 60 s run of it with each call wrapped in a timer.
 Memory: the trace streams to disk (``keep_trace=False``), so a longer run needs no more memory.
 """
 
@@ -73,8 +74,28 @@ def child_cosim_py(duration: float) -> dict:
     return child_cosim(duration, compiled=False)
 
 
-def child_fmpy(duration: float) -> dict:
-    """The plain FMPy loop: set inputs, step, get outputs, for both FMUs, from Python."""
+def _timed(fn, parts: dict, key: str):
+    """``fn`` with the time spent in it summed into ``parts[key]``."""
+    clock = time.perf_counter
+
+    def timed(*args):
+        start = clock()
+        result = fn(*args)
+        parts[key] += clock() - start
+        return result
+
+    return timed
+
+
+def child_fmpy_split(duration: float) -> dict:
+    return child_fmpy(duration, timing=True)
+
+
+def child_fmpy(duration: float, timing: bool = False) -> dict:
+    """The plain FMPy loop: set inputs, step, get outputs, for both FMUs, from Python.
+
+    With ``timing``, each call is wrapped to sum its time per part (controller, each FMU,
+    recording); the wrappers add their own cost, so that run is not the one whose wall time counts."""
     import numpy as np
     from fmpy import extract, read_model_description
     from fmpy.fmi2 import FMU2Slave
@@ -115,17 +136,23 @@ def child_fmpy(duration: float) -> dict:
     h = s.step
     y, v, a, p_P, p_N, F_ext = bench.getReal(out_vr)
     rows = []
+    calls = {"controller": [controller.step], "load_pid FMU": [pid.setReal, pid.doStep, pid.getReal],
+             "bench FMU": [bench.setReal, bench.doStep, bench.getReal], "recording": [rows.append]}
+    parts = dict.fromkeys(calls, 0.0)
+    if timing:
+        calls = {key: [_timed(fn, parts, key) for fn in fns] for key, fns in calls.items()}
+    ((control,), (pid_set, pid_step, pid_get), (bench_set, bench_step, bench_get), (record,)) = calls.values()
     t0 = time.perf_counter()
     for k in range(s.n_steps):
         t = k * h
-        c = controller.step(t, Measurement(y, v, a, p_P, p_N), Reference._make(ref[k]))
-        pid.setReal(pid_in, [F_ref[k], F_ext])
-        pid.doStep(t, h)
-        (u_load,) = pid.getReal(pid_out)
-        bench.setReal(in_vr, [c.u, u_load])
-        bench.doStep(t, h)
-        rows.append((t, y, c.u, c.alpha, F_ext, u_load))
-        y, v, a, p_P, p_N, F_ext = bench.getReal(out_vr)
+        c = control(t, Measurement(y, v, a, p_P, p_N), Reference._make(ref[k]))
+        pid_set(pid_in, [F_ref[k], F_ext])
+        pid_step(t, h)
+        (u_load,) = pid_get(pid_out)
+        bench_set(in_vr, [c.u, u_load])
+        bench_step(t, h)
+        record((t, y, c.u, c.alpha, F_ext, u_load))
+        y, v, a, p_P, p_N, F_ext = bench_get(out_vr)
     table = np.array(rows)
     sums = MetricSums()  # summed chunk by chunk as the recorder does, so equal runs give equal bits
     for k0 in range(0, len(rows), CHUNK):
@@ -136,7 +163,8 @@ def child_fmpy(duration: float) -> dict:
     for fmu in (bench, pid):
         fmu.terminate()
         fmu.freeInstance()
-    return {"wall": wall, "steps": s.n_steps, "peak_mb": _peak_mb(), "energy": energy, "status": "ok"}
+    return {"wall": wall, "steps": s.n_steps, "peak_mb": _peak_mb(), "energy": energy, "status": "ok",
+            "parts": {key: seconds / s.n_steps * 1e6 for key, seconds in parts.items()} if timing else None}
 
 
 def child_split(duration: float) -> dict:
@@ -157,7 +185,9 @@ def child_split(duration: float) -> dict:
     for k in range(n):
         c.step(k * s.step, Measurement._make(meas[k]), Reference._make(ref[k]))
     python_step = (time.perf_counter() - t0) / n * 1e6
-    return {"parts": parts, "loop_us": full["loop_wall"] / n * 1e6, "wall_us": full["wall"] / n * 1e6,
+    # metrics' wall_s ends when the trace is written: the master loop is that less the wait for the writer
+    loop = full["loop_wall"] - full["timings"]["waiting for the trace writer"]
+    return {"parts": parts, "loop_us": loop / n * 1e6, "wall_us": full["wall"] / n * 1e6,
             "python_step_us": python_step}
 
 
@@ -179,7 +209,8 @@ def main() -> None:
     p.add_argument("--no-long", action="store_true", help="skip the 600 s runs")
     p.add_argument("--child", nargs=2, metavar=("KIND", "DURATION"), help=argparse.SUPPRESS)
     args = p.parse_args()
-    children = {"cosim": child_cosim, "cosim-py": child_cosim_py, "fmpy": child_fmpy, "split": child_split}
+    children = {"cosim": child_cosim, "cosim-py": child_cosim_py, "fmpy": child_fmpy, "split": child_split,
+                "fmpy-split": child_fmpy_split}
     if args.child:
         kind, duration = args.child[0], float(args.child[1])
         print(json.dumps(children[kind](duration)))
@@ -225,6 +256,12 @@ def main() -> None:
     print(f"  {'whole run_scenario':<38} {split['wall_us']:6.2f} us")
     print(f"  {'trace writer (2nd thread, CPU)':<38} {parts['trace writer (its own thread, CPU)']:6.2f} us")
     print(f"  {'Python controller step, alone':<38} {split['python_step_us']:6.2f} us (what compiling it saves)")
+    plain_split = _child("fmpy-split", 60.0)
+    print("\nper macro step in the plain FMPy loop, each call timed inside a 60 s run (by Python wrappers):")
+    for name, us in plain_split["parts"].items():
+        print(f"  {name:<38} {us:6.2f} us")
+    rest = plain_split["wall"] / plain_split["steps"] * 1e6 - sum(plain_split["parts"].values())
+    print(f"  {'loop, tuples and the wrappers':<38} {rest:6.2f} us")
 
 
 if __name__ == "__main__":

@@ -349,6 +349,19 @@ class Master:
             warnings.warn(f"the controller runs in Python: {exc}", RuntimeWarning, stacklevel=3)
             return None
 
+    def _kernel_failure(self, kernel, status: int, k: int) -> Exception:
+        """The error of a kernel call that failed at step ``k``: a :class:`SlaveError` naming the
+        slave and its FMI call, with ``steps_done = k``, or a ``RuntimeError`` if the compiled
+        controller stopped the run."""
+        index, what = kernel.failure()
+        t = self.start_time + k * self.step
+        if index < 0:
+            return RuntimeError(f"{what} failed with status {status} at t = {t:.9g} s")
+        slave = self.slaves[index]
+        exc = SlaveError(f"{slave.name}: {what} failed at t = {t:.9g} s{slave._last_message()}")
+        exc.steps_done = k  # type: ignore[attr-defined]
+        return exc
+
     def _steps_python_controller(self, kernel, n_steps, src, ctrl, observers, progress, stop) -> int:
         """The macro steps with the controller called from Python: one kernel call per step."""
         h, t0 = self.step, self.start_time
@@ -382,14 +395,11 @@ class Master:
                     raise
                 bus[c0] = out[0]
                 controls.append(out)
-                if call(context, k - k0):
+                status = call(context, k - k0)
+                if status:
                     controls.pop()
                     hand_over(k - k0)
-                    index, what = kernel.failure()
-                    slave = self.slaves[index]
-                    exc = SlaveError(f"{slave.name}: {what} failed at t = {t:.9g} s{slave._last_message()}")
-                    exc.steps_done = k  # type: ignore[attr-defined]
-                    raise exc
+                    raise self._kernel_failure(kernel, status, k)
                 if stop["signal"] is not None:
                     hand_over(k - k0 + 1)
                     exc = Interrupted(f"interrupted by signal {stop['signal']} after {k + 1} of {n_steps} steps")
@@ -405,23 +415,15 @@ class Master:
 
         A stop signal is honoured at the end of the chunk it arrives in (10 000 steps, a few
         hundredths of a second)."""
-        k0 = 0
         for k0 in range(0, n_steps, CHUNK):
             k1 = min(k0 + CHUNK, n_steps)
             kernel.load_chunk([v(k0, k1) for _, v in src], k0, k1,
                               reference=ctrl.reference(k0, k1) if ctrl is not None else None)
-            status, done = kernel.run_rows(0, k1 - k0)
+            status, done = kernel.run_chunk(k1 - k0)
             for obs in observers:
                 obs.observe_rows(kernel.rows[:done], kernel.n_bus)
             if status:
-                index, what = kernel.failure()
-                t = self.start_time + (k0 + done) * self.step
-                if index < 0:
-                    raise RuntimeError(f"{what} failed with status {status} at t = {t:.9g} s")
-                slave = self.slaves[index]
-                exc = SlaveError(f"{slave.name}: {what} failed at t = {t:.9g} s{slave._last_message()}")
-                exc.steps_done = k0 + done  # type: ignore[attr-defined]
-                raise exc
+                raise self._kernel_failure(kernel, status, k0 + done)
             if stop["signal"] is not None:
                 exc = Interrupted(f"interrupted by signal {stop['signal']} after {k1} of {n_steps} steps")
                 exc.steps_done = k1  # type: ignore[attr-defined]

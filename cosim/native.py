@@ -4,7 +4,7 @@
 either ``kernel.call(kernel.context, row)`` does one macro step of every slave, in the master's
 order, from the bus (a ctypes array of doubles shared with Python) and records the row, with the
 controller's command put on the bus by Python; or, with a compiled controller bound by
-:meth:`Kernel.set_controller`, :meth:`Kernel.run_rows` does a whole chunk of steps in one call,
+:meth:`Kernel.set_controller`, :meth:`Kernel.run_chunk` does a whole chunk of steps in one call,
 the controller included. The kernel makes the same FMI calls with the same values as
 :meth:`cosim.master.Master._loop`, so results are bit-identical; it removes the Python work
 between those calls. It is built with the machine's C compiler on first use, cached by the hash
@@ -75,8 +75,8 @@ def library() -> ctypes.CDLL:
     lib = ctypes.CDLL(str(native_library(SOURCE, "the stepping kernel")))
     lib.cosim_macro_step.argtypes = (POINTER(_Context), c_size_t)
     lib.cosim_macro_step.restype = c_int
-    lib.cosim_run_rows.argtypes = (POINTER(_Context), c_size_t, c_size_t, POINTER(c_size_t))
-    lib.cosim_run_rows.restype = c_int
+    lib.cosim_run_chunk.argtypes = (POINTER(_Context), c_size_t, POINTER(c_size_t))
+    lib.cosim_run_chunk.restype = c_int
     return lib
 
 
@@ -150,10 +150,10 @@ class Kernel:
         if self.twin is not None:
             self.twin.begin_chunk(k1 - k0)
 
-    def run_rows(self, row0: int, n: int) -> tuple[int, int]:
-        """Steps ``row0 .. row0+n-1`` of the chunk in one call; returns ``(status, steps done)``."""
+    def run_chunk(self, n: int) -> tuple[int, int]:
+        """Steps ``0 .. n-1`` of the chunk in one call; returns ``(status, steps done)``."""
         done = c_size_t(0)
-        status = self._lib.cosim_run_rows(self.context, row0, n, ctypes.byref(done))
+        status = self._lib.cosim_run_chunk(self.context, n, ctypes.byref(done))
         return status, done.value
 
     def failure(self) -> tuple[int, str]:

@@ -212,9 +212,9 @@ def build_all(out_dir: str | Path | None = None, force: bool = False) -> dict[st
 
 
 #: Flags of the project's small hand-written C libraries (the stepping kernel, the compiled
-#: controller): strict warnings, no fused multiply-add, so results equal the Python code's bit for bit.
-NATIVE_FLAGS = ("-std=c99", "-O2", "-fPIC", "-ffp-contract=off", "-Wall", "-Wextra", "-Wpedantic", "-Werror",
-                "-shared")
+#: controller): the wrapper's strict warnings, no fused multiply-add (so results equal the Python
+#: code's bit for bit), and every function visible (the FMUs' ``-fvisibility=hidden`` is not wanted).
+NATIVE_FLAGS = (*WRAPPER_FLAGS, "-O2", "-fPIC", "-ffp-contract=off", "-shared")
 
 
 def native_library(source: Path, what: str) -> Path:

@@ -15,7 +15,7 @@
  * given to each slave (flattened).
  * It returns 0, or the failing FMI status with ctx->failed_slave and ctx->failed_call set.
  *
- * cosim_run_rows(ctx, row0, n, &done) does steps row0 .. row0+n-1 of the chunk in one call and,
+ * cosim_run_chunk(ctx, n, &done) does steps 0 .. n-1 of the chunk in one call and,
  * when the controller is compiled (ctx->control set, see controller/native.py), calls it at each
  * step between the sources and the slaves, as the Python master calls Controller.step: it reads
  * the measurements from the bus and the reference row of the chunk, and writes its outputs on
@@ -170,14 +170,14 @@ static int macro_step(cosim_context *ctx, size_t row, int with_control) {
 /* One macro step; the controller (if any) was called by Python and its command is on the bus. */
 int cosim_macro_step(cosim_context *ctx, size_t row) { return macro_step(ctx, row, 0); }
 
-/* Steps row0 .. row0+n-1 of the chunk with the compiled controller (if ctx->control is set);
- * *done receives the number of steps completed. Returns 0 or the failing FMI status. */
-int cosim_run_rows(cosim_context *ctx, size_t row0, size_t n, size_t *done) {
+/* Steps 0 .. n-1 of the chunk with the compiled controller (if ctx->control is set); *done
+ * receives the number of steps completed. Returns 0 or the failing status. */
+int cosim_run_chunk(cosim_context *ctx, size_t n, size_t *done) {
     size_t row;
     int status;
-    for (row = row0; row < row0 + n; row++) {
+    for (row = 0; row < n; row++) {
         if ((status = macro_step(ctx, row, ctx->control != NULL)) != 0) {
-            *done = row - row0;
+            *done = row;
             return status;
         }
     }

@@ -9,6 +9,7 @@ from controller.base import Measurement, Reference
 from controller.factory import make_controller
 from controller.laws import ExponentPolicy, Switching
 from controller.sliding import SlidingModeController
+from tests.bits import same_bits
 
 TS = 2e-4
 SENSING = {
@@ -41,15 +42,6 @@ def python_steps(controller, measured: np.ndarray, reference: np.ndarray) -> np.
     step = controller.step
     return np.array([tuple(step(0.0, Measurement._make(m), Reference._make(r)))
                      for m, r in zip(measured.tolist(), reference.tolist())])
-
-
-def same_bits(a: np.ndarray, b: np.ndarray) -> None:
-    """Equal bit for bit (so +0.0 and -0.0 differ), NaN where NaN (a NaN's sign bit is not
-    reproducible, not even by Python from one call to the next)."""
-    assert a.shape == b.shape
-    nan = np.isnan(a)
-    np.testing.assert_array_equal(nan, np.isnan(b))
-    np.testing.assert_array_equal(a[~nan].view(np.uint64), b[~nan].view(np.uint64))
 
 
 @pytest.mark.parametrize("sensing", SENSING, ids=list(SENSING))
@@ -97,7 +89,7 @@ def test_non_finite_measurements_stay_non_finite():
         expected = python_steps(python, measured, reference)
         got = compiled.native().steps(measured, reference)
         assert np.isnan(got[10, 0]) and np.isnan(expected[10, 0])
-        np.testing.assert_array_equal(got, expected)  # NaN where NaN, equal elsewhere
+        same_bits(got, expected)
 
 
 def test_both_are_total_beyond_the_chambers_and_on_overflowing_quantisation():

@@ -16,6 +16,7 @@ from cosim import scenario as sc
 from cosim.recorder import TRACE_COLUMNS
 from cosim.run import default_slaves, run_scenario
 from cosim.slaves import FMUSlave
+from tests.bits import same_bits
 
 pytestmark = pytest.mark.fmu
 
@@ -74,13 +75,6 @@ def test_a_failing_fmu_fails_the_run_with_its_reason(tmp_path):
     assert "non-finite" in result.error
     metrics = json.loads((tmp_path / "metrics.json").read_text())
     assert metrics["status"] == "failed" and metrics["error"] == result.error
-
-
-def same_bits(a: np.ndarray, b: np.ndarray, name: str) -> None:
-    """Equal bit for bit (so +0.0 and -0.0 differ), NaN where NaN."""
-    nan = np.isnan(a)
-    np.testing.assert_array_equal(nan, np.isnan(b), err_msg=name)
-    np.testing.assert_array_equal(a[~nan].view(np.uint64), b[~nan].view(np.uint64), err_msg=name)
 
 
 @pytest.mark.parametrize(

@@ -71,7 +71,7 @@ def library() -> ctypes.CDLL:
     """Compile (once, cached by the source's hash, under ``native/`` of the build root) and load."""
     from fmu_plant.build import native_library
 
-    lib = ctypes.CDLL(str(native_library(SOURCE, "the compiled controller")))
+    lib = ctypes.CDLL(str(native_library(SOURCE, "the controller's compiled twin")))
     lib.smc_steps.argtypes = (c_void_p, c_size_t, POINTER(c_double), POINTER(c_double), POINTER(c_double))
     lib.smc_steps.restype = c_int
     return lib

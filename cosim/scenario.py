@@ -24,6 +24,7 @@ from __future__ import annotations
 import json
 import math
 import re
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
@@ -339,6 +340,16 @@ SENSING_RANGES: dict[str, tuple[float, float]] = {
     "L": (1e3, 1e5),
     "w_f": (300.0, 5000.0),  # sensing.mode: linear's corner (rad/s), docs/model.md §9
 }
+#: ``sensing.L`` of docs/model.md §9's differentiators (``order: 3``, or ``filter`` 1 or 2); §4's
+#: (order 2, no filtering) keeps §2.2's range, :data:`SENSING_RANGES`.
+SECOND_ROUND_L: tuple[float, float] = (1e2, 1e6)
+
+
+def l_range(sensing: Mapping[str, Any]) -> tuple[float, float]:
+    """The range a calibration may move ``sensing.L`` in, for the chain ``sensing`` describes."""
+    if sensing.get("order", 2) == 2 and sensing.get("filter", 0) == 0:
+        return SENSING_RANGES["L"]
+    return SECOND_ROUND_L
 
 
 class OutputConfig(_Strict):

@@ -98,6 +98,7 @@ class CalibrationResult:
     history: list[float | None] = field(default_factory=list)  # the loss of each evaluation, in order
     residuals: np.ndarray | None = None  # at the optimum
     files: list[Path] = field(default_factory=list)
+    values: dict[str, Any] = field(default_factory=dict)  # the parameters as the bench takes them (relative:)
 
     @property
     def ok(self) -> bool:
@@ -108,6 +109,7 @@ class CalibrationResult:
         return {
             "name": cal.name, "mode": "trace" if cal.trace is not None else "metrics",
             "method": cal.optimizer.method, "parameters": self.parameters, "intervals": self.intervals,
+            **({"relative": cal.relative, "values": self.values} if cal.relative else {}),
             "bounds": {k: list(v) for k, v in cal.parameters.items()}, "choices": cal.choices, "loss": self.loss,
             "loss_start": self.loss_start, "evaluations": self.evaluations, "evaluations_run_now": self.run_now,
             "status": self.status, "message": self.message, "wall_s": self.wall_s, "workers": self.workers,
@@ -135,7 +137,7 @@ def trace_problem(cal: Calibration, columns: dict[str, np.ndarray], source: str,
         "kind": "trace", "step": float((columns["time"][-1] - columns["time"][0]) / (n - 1)),
         "u": columns["u"][:-1], "u_load": columns["u_load"][:-1], "bench": bench, "fit": list(cal.fit),
         "measured": {c: columns[c][1:] for c in cal.fit}, "spread": {c: float(np.std(columns[c])) for c in cal.fit},
-        "fmu_dir": fmu_dir,
+        "fmu_dir": fmu_dir, **({"relative": dict(cal.relative)} if cal.relative else {}),
     }
 
 
@@ -152,7 +154,8 @@ def metrics_problem(cal: Calibration, source: Path, fmu_dir: str) -> dict[str, A
         # the start point, and each choice's every value there: a value a scenario refuses is named now
         for point in [start, *({**start, k: v} for k, values in cal.choices.items() for v in values)]:
             try:
-                sc.from_data(sc._merge(data, nest(point)), base_where, str(source.parent / target.scenario))
+                sc.from_data(sc._merge(data, nest(applied(point, cal.relative, data.get("bench", {})))),
+                             base_where, str(source.parent / target.scenario))
             except sc.ScenarioError as exc:
                 raise CalibrationError(f"{exc} [{label}]") from None
         goals = {path: goal.model_dump() | {"unit": goal.unit} for path, goal in target.metrics.items()}
@@ -163,7 +166,24 @@ def metrics_problem(cal: Calibration, source: Path, fmu_dir: str) -> dict[str, A
         relations += [{"label": rule.name, "expressions": list(rule.terms), "band": [rule.lo, rule.hi],
                        "target": None, "weight": 1.0, "unit": rule.unit}
                       for rule in (*table.BANDS, *table.MOTION_BANDS)]
-    return {"kind": "metrics", "targets": targets, "relations": relations, "fmu_dir": fmu_dir}
+    return {"kind": "metrics", "targets": targets, "relations": relations, "fmu_dir": fmu_dir,
+            **({"relative": dict(cal.relative)} if cal.relative else {})}
+
+
+def applied(point: dict[str, Any], relative: dict[str, str], bench: dict[str, Any]) -> dict[str, Any]:
+    """The point as the model takes it: a ``relative`` parameter's searched factor times the value of
+    its expression over the bench (the bench's defaults, then ``bench``, then the point's own values)."""
+    if not relative:
+        return point
+    values = {**ph.bench_defaults(), **bench,
+              **{k.partition(".")[2]: v for k, v in point.items() if k.startswith("bench.") and k not in relative}}
+    return {**point, **{key: point[key] * table.value_of(expression, {"bench": values})
+                        for key, expression in relative.items()}}
+
+
+def base_bench(problem: dict[str, Any]) -> dict[str, Any]:
+    """The bench a point is applied to in the report: the trace's, or the first target scenario's."""
+    return problem["bench"] if problem["kind"] == "trace" else problem["targets"][0]["data"].get("bench", {})
 
 
 def residual_count(problem: dict[str, Any]) -> int:
@@ -220,6 +240,7 @@ def _bench(fmus: str, outputs: tuple[str, ...]) -> Any:
 
 def _trace_residuals(problem: dict[str, Any], point: dict[str, float]) -> np.ndarray:
     fit = problem["fit"]
+    point = applied(point, problem.get("relative", {}), problem["bench"])
     parameters = checked_bench({**problem["bench"], **{k.partition(".")[2]: v for k, v in point.items()}})
     bench = _bench(problem["fmu_dir"], tuple(fit))
     h, u, u_load = problem["step"], problem["u"].tolist(), problem["u_load"].tolist()
@@ -259,8 +280,15 @@ def metric_value(metrics: dict[str, Any], path: str) -> float:
 def _metric_residuals(problem: dict[str, Any], point: dict[str, float]) -> tuple[np.ndarray, dict[str, Any]]:
     residuals, achieved, runs = [], [], {}
     for target in problem["targets"]:
+        model_point = applied(point, problem.get("relative", {}), target["data"].get("bench", {}))
+        data = sc._merge(target["data"], nest(model_point))
+        sensing = data.get("sensing", {})
+        lo, hi = sc.l_range(sensing)
+        if sensing.get("mode", "differentiator") == "differentiator" and not lo <= sensing.get("L", lo) <= hi:
+            raise ValueError(f"sensing.L = {sensing['L']:.6g} is outside {lo:g}..{hi:g}, the range of this "
+                             "differentiator (docs/model.md §2.2, §9)")
         # one run on this process's reusable slaves, as a sweep's batch runs them
-        [result] = run_batch([sc._merge(target["data"], nest(point))], fmus=problem["fmu_dir"])
+        [result] = run_batch([data], fmus=problem["fmu_dir"])
         metrics = result["metrics"]
         if metrics["status"] != "ok":
             raise RuntimeError(f"{target['label']}: {metrics['status']}: {metrics.get('error')}")
@@ -613,7 +641,8 @@ def _search(cal: Calibration, problem: dict[str, Any], out: Path, space: _Space,
         details.update({k: at_best.get(k) for k in ("metrics", "relations", "runs")})
     return CalibrationResult(cal, x, found, loss, start, len(ev.seen), ev.run_now, status, message,
                              time.perf_counter() - wall0, workers, out, details,
-                             [loss for _, loss in ev.history], at_best["residuals"])
+                             [loss for _, loss in ev.history], at_best["residuals"],
+                             values=applied(x, cal.relative, base_bench(problem)))
 
 
 # ------------------------------------------------------------------------------------------
@@ -627,7 +656,7 @@ def calibrated_fragment(result: CalibrationResult) -> str:
     cal = result.calibration
     names = {v: k for k, v in ph.FLOW_MODELS.items()}
     bench = {k: (names[int(v)] if k == "flow_model" else v) for k, v in cal.bench.items()}
-    fragment = sc._merge({"bench": bench}, nest(result.parameters))
+    fragment = sc._merge({"bench": bench}, nest(result.values or result.parameters))
     what = f"the trace {cal.trace}" if cal.trace is not None else "the target metrics"
     head = (f"# Identified by `cosim calibrate` ({cal.optimizer.method}, {result.status}, loss {result.loss:.6g})\n"
             f"# from {what} of calibration {cal.name!r}. A scenario takes these values with\n"
@@ -746,6 +775,7 @@ def summary(result: CalibrationResult) -> str:
             lines.append(f"  {key:<20} {value!s:>12}   one of {cal.choices[key]}")
             continue
         lo, hi = cal.parameters[key]
-        lines.append(f"  {key:<20} {value:>12.5g}   95 %: {shown:<26} bounds [{lo:g}, {hi:g}]")
+        lines.append(f"  {key:<20} {value:>12.5g}   95 %: {shown:<26} bounds [{lo:g}, {hi:g}]"
+                     + (f" x {cal.relative[key]} = {result.values[key]:.5g}" if key in cal.relative else ""))
     lines.append(f"  results in {result.out_dir}/ ({', '.join(p.name for p in result.files)})")
     return "\n".join(lines)

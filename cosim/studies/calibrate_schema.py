@@ -17,6 +17,9 @@ each with ``overrides`` (dotted scenario keys) and ``metrics``, a mapping from a
 the run's ``metrics.json`` (``mean_abs_error``, ``by_phase.motion.mean_alpha``) to a ``target``
 value or a ``band: [lo, hi]``, a ``weight`` and a ``scale``.
 
+``relative`` maps a bench parameter to an expression over bench values (``bench.F_s: bench.F_c``):
+its bounds are then factors, and the bench gets the factor times the expression at each point.
+
 Bounds must lie inside the ranges docs/model.md §2.2 lets a calibration move a value
 (:data:`fmu_plant.physics.PLAUSIBLE_RANGES`, :data:`cosim.scenario.SENSING_RANGES`); a bench
 value without such a range must stay inside the bench's own domain at both bounds.
@@ -138,6 +141,11 @@ class Calibration(sc._Strict):
     choices: dict[str, Annotated[list[float | int | str], Field(min_length=2)]] = Field(
         default_factory=dict, description="discrete values searched (cma: a coordinate rounded to a choice)"
     )
+    relative: dict[str, str] = Field(
+        default_factory=dict,
+        description="parameters whose bounds are factors of an expression over bench values "
+                    "(bench.F_s: bench.F_c searches F_s / F_c); the bench gets the factor times the expression",
+    )
     optimizer: Optimizer = Optimizer()
 
     @field_validator("bench")
@@ -167,6 +175,10 @@ class Calibration(sc._Strict):
             raise ValueError("cma searches two parameters or more; use least_squares for one")
         if self.targets is None and (self.relations or self.acceptance or self.choices):
             raise ValueError("relations, acceptance and choices apply to metrics mode (targets)")
+        for key, expression in self.relative.items():
+            problem = table.check_expression(expression)
+            if problem:
+                raise ValueError(f"relative.{key}: {problem}")
         if self.choices and self.optimizer.method != "cma":
             raise ValueError("choices are searched by cma only (a finite difference does not see a choice)")
         if self.targets is not None and not (self.relations or self.acceptance
@@ -188,8 +200,10 @@ def checked_bench(values: dict[str, Any]) -> dict[str, float]:
         raise ValueError("; ".join(f"{'.'.join(path)}: {message}" for path, message in exc.problems)) from None
 
 
-def check_parameter(key: str, bounds: Bounds, trace_mode: bool, known_bench: dict[str, float]) -> str | None:
-    """Why ``key: bounds`` cannot be identified, or ``None``."""
+def check_parameter(key: str, bounds: Bounds, trace_mode: bool, known_bench: dict[str, float],
+                    relative: bool = False) -> str | None:
+    """Why ``key: bounds`` cannot be identified, or ``None``. The bounds of a ``relative`` parameter
+    are factors: the bench checks the value they give at each point (a point it refuses is a bad one)."""
     section, _, name = key.partition(".")
     if trace_mode and section != "bench":
         return "a trace identifies bench values only (bench.<name>)"
@@ -203,7 +217,11 @@ def check_parameter(key: str, bounds: Bounds, trace_mode: bool, known_bench: dic
     lo, hi = bounds
     if not lo < hi:
         return f"bounds must be [lo, hi] with lo < hi (got {list(bounds)})"
+    if relative:
+        return None if section == "bench" else "relative bounds apply to bench values only (bench.<name>)"
     allowed = ph.PLAUSIBLE_RANGES.get(name) if section == "bench" else sc.SENSING_RANGES.get(name)
+    if key == "sensing.L":  # the widest, §9's: each point is held to its chain's range (sc.l_range)
+        allowed = sc.SECOND_ROUND_L
     if allowed is not None:
         if lo < allowed[0] or hi > allowed[1]:
             return (f"bounds {list(bounds)} leave the range docs/model.md §2.2 allows, "
@@ -221,6 +239,22 @@ def check_parameter(key: str, bounds: Bounds, trace_mode: bool, known_bench: dic
     return None
 
 
+def relative_problem(key: str, expression: str, calibration: Calibration) -> str | None:
+    """Why ``relative: {key: expression}`` cannot be searched, or ``None``: the key must be one of the
+    parameters, and the expression a product of bench values (the bench's own, searched or known)
+    that are not relative themselves."""
+    if key not in calibration.parameters:
+        return f"{key} is not one of the parameters"
+    defaults = ph.bench_defaults()
+    for path in table.names_in(expression):
+        name = ".".join(path)
+        if len(path) != 2 or path[0] != "bench" or path[1] not in defaults:
+            return f"{name}: the expression is over bench values (bench.<name>, docs/model.md §2.2)"
+        if name == key or name in calibration.relative:
+            return f"{name}: a relative parameter's expression cannot use a relative parameter"
+    return None
+
+
 def load_calibration(path: str | Path) -> tuple[Calibration, sc.Where]:
     """Read and validate a calibration file; return it with the line of every key path.
 
@@ -230,9 +264,14 @@ def load_calibration(path: str | Path) -> tuple[Calibration, sc.Where]:
     calibration, where = sc.load_model(path, "calibration", Calibration, CalibrationError)
     found: list[tuple[tuple[str, ...], str]] = []
     for key, bounds in calibration.parameters.items():
-        problem = check_parameter(key, bounds, calibration.trace is not None, calibration.bench)
+        problem = check_parameter(key, bounds, calibration.trace is not None, calibration.bench,
+                                  key in calibration.relative)
         if problem:
             found.append((("parameters", key), problem))
+    for key, expression in calibration.relative.items():
+        problem = relative_problem(key, expression, calibration)
+        if problem:
+            found.append((("relative", key), problem))
     for key in calibration.choices:
         problem = check_path(key) or (f"also searched in parameters: {key}" if key in calibration.parameters else None)
         if problem:

@@ -20,14 +20,18 @@ parameters:
   sensing.y_noise: [0.0, 2.0e-5]     # position noise std (m)
   sensing.y_quant: [0.0, 1.0e-5]     # position quantisation step (m)
   sensing.p_noise: [0.0, 2.0e+3]     # pressure noise std (Pa)
-  sensing.L: [1.0e+3, 1.0e+5]        # differentiator bound (m/s^3, m/s^4 at order 3)
+  sensing.L: [1.0e+2, 1.0e+6]        # differentiator bound (m/s^3, m/s^4 at order 3): §9's range; §4's
+                                     # differentiator (order 2, filter 0) is held to 1e3..1e5 point by point
   sensing.w_f: [300.0, 5000.0]       # linear filter corner (rad/s)
-  # LuGre (friction_model: lugre, docs/model.md §9); a bench with F_s outside [F_c, 2 F_c], F_c below
-  # 5 N or sigma1 above 2 sqrt(sigma0 M) is refused before it runs: a bad point, found in no time
+  # LuGre (friction_model: lugre, docs/model.md §9), its dependent ranges searched as factors (relative:
+  # below), so that every point is a bench §9 allows; only F_c below 5 N is refused (a bad point)
   bench.sigma0: [1.0e+4, 1.0e+7]     # bristle stiffness (N/m)
-  bench.sigma1: [0.0, 1.1662e+4]     # bristle damping (N s/m), up to 2 sqrt(1e7 * 3.4)
-  bench.F_s: [5.0, 300.0]            # static (breakaway) force (N)
+  bench.sigma1: [0.0, 1.0]           # bristle damping, times the critical 2 sqrt(sigma0 M)
+  bench.F_s: [1.0, 2.0]              # static (breakaway) force, times F_c
   bench.v_st: [1.0e-3, 5.0e-2]       # Stribeck velocity (m/s)
+relative:
+  bench.sigma1: 2 * (bench.sigma0 * bench.M) ** 0.5
+  bench.F_s: bench.F_c
 choices:
   sensing.mode: [differentiator, linear]
   sensing.order: [2, 3]
@@ -52,6 +56,6 @@ optimizer:
     sensing.L: 1000.0
     sensing.w_f: 1000.0
     bench.sigma0: 1.0e+6               # the bench's LuGre defaults (docs/model.md §2.2)
-    bench.sigma1: 1.0e+3
-    bench.F_s: 75.0
+    bench.sigma1: 0.27                 # 1e3 N s/m at sigma0 = 1e6 N/m, M = 3.4 kg
+    bench.F_s: 1.5                     # 75 N at F_c = 50 N
     bench.v_st: 1.0e-2

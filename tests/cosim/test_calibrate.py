@@ -318,6 +318,10 @@ def write_metrics_calibration(folder: Path, **change) -> Path:
         ({"optimizer": {"method": "cma", "log": ["bench.F_c"]}}, "optimizer.log.0: bench.F_c: a log scale needs"),
         ({"optimizer": {"method": "cma", "start": {"controller.delay_samples": 2}}}, "2 is not one of [0, 1]"),
         ({"relations": [], "targets": [{"scenario": str(SWITCHING)}]}, "metrics mode needs a goal"),
+        ({"relative": {"bench.F_s": "bench.F_c"}}, "relative.bench.F_s: bench.F_s is not one of the parameters"),
+        ({"relative": {"bench.F_c": "sensing.L"}}, "relative.bench.F_c: sensing.L: the expression is over bench"),
+        ({"relative": {"bench.F_c": "2 * bench.F_c"}}, "cannot use a relative parameter"),
+        ({"relative": {"bench.F_c": "bench.M("}}, "relative.bench.F_c: not an expression"),
     ],
 )
 def test_metrics_mode_bad_input_is_one_line_and_exit_2(tmp_path, capsys, change, expect):
@@ -337,7 +341,7 @@ def test_the_search_space_rounds_choices_and_maps_logs():
     for key, value in start.items():
         assert back[key] == (value if isinstance(value, str) else pytest.approx(value, rel=1e-12)), key
     z = np.zeros(len(cal.keys))
-    assert space.point(z)["sensing.L"] == pytest.approx(1e3)
+    assert space.point(z)["sensing.L"] == pytest.approx(1e2)  # docs/model.md §9's range
     assert space.point(z + 0.5)["sensing.L"] == pytest.approx(1e4)  # the middle of the logarithms
     assert space.point(z + 0.5)["bench.F_c"] == pytest.approx(75.0)
     assert [space.point(z + f)["sensing.filter"] for f in (0.0, 0.34, 0.67, 1.0)] == [0, 1, 2, 2]
@@ -358,3 +362,51 @@ def test_relations_and_choices_in_a_search_that_resumes(tmp_path):
     assert "delay_samples: " in (out / "calibrated.yaml").read_text()
     again = cb.run_calibration(path, out, in_process=True, progress=False)
     assert again.run_now == 0 and again.parameters == report["parameters"]
+
+
+def lugre_calibration(folder: Path) -> Path:
+    """F_s searched as a factor of F_c (``relative:``), on a LuGre bench, in two short runs."""
+    return write_metrics_calibration(
+        folder, parameters={"bench.F_c": [10.0, 100.0], "bench.F_s": [1.0, 2.0], "sensing.L": [1e2, 1e6]},
+        relative={"bench.F_s": "bench.F_c"}, choices={"sensing.order": [2, 3]},
+        targets=[{"name": n, "scenario": str(ROOT / "scenarios" / "paper" / "linear.yaml"),
+                  "overrides": {"duration": 0.2, "bench.friction_model": "lugre", **extra}}
+                 for n, extra in (("a", {}), ("b", {"controller.k1": 2000.0}))],
+        optimizer={"method": "cma", "evaluations": 8, "log": ["sensing.L"], "seed": 3})
+
+
+@pytest.mark.fmu
+def test_a_relative_parameter_is_its_factor_times_its_expression(tmp_path):
+    path = lugre_calibration(tmp_path)
+    out = tmp_path / "out"
+    assert cli.main(["calibrate", str(path), "--out", str(out), "--in-process"]) == 0
+    report = json.loads((out / "calibration.json").read_text())
+    factor, F_c = report["parameters"]["bench.F_s"], report["parameters"]["bench.F_c"]
+    assert 1.0 <= factor <= 2.0 and report["relative"] == {"bench.F_s": "bench.F_c"}
+    assert report["values"]["bench.F_s"] == pytest.approx(factor * F_c, rel=1e-15)
+    fragment = yaml.safe_load((out / "calibrated.yaml").read_text())
+    assert fragment["bench"]["F_s"] == pytest.approx(factor * F_c, rel=1e-15)  # what a scenario takes
+    # the runs had the bench the factor means: every run of the search is one §9 allows
+    cal, _ = load_calibration(path)
+    problem = cb.metrics_problem(cal, path, _fmu_dir())
+    point = {"bench.F_c": 40.0, "bench.F_s": 1.5, "sensing.L": 1e4, "sensing.order": 2}
+    assert cb.evaluate(problem, point)["status"] == "ok"
+    assert cb.applied(point, cal.relative, {})["bench.F_s"] == 60.0
+    beyond = cb.evaluate(problem, {**point, "bench.F_s": 2.5})  # 100 N > 2 F_c: the bench refuses it
+    assert beyond["status"] == "failed" and "F_s" in beyond["error"], beyond
+
+
+def _fmu_dir() -> str:
+    from fmu_plant.build import build_all
+
+    return str(Path(build_all()["ElectropneumaticBench"]).parent)
+
+
+@pytest.mark.fmu
+def test_the_differentiators_l_is_held_to_its_chains_range(tmp_path):
+    cal, _ = load_calibration(lugre_calibration(tmp_path))
+    problem = cb.metrics_problem(cal, tmp_path / "relations.yaml", _fmu_dir())
+    point = {"bench.F_c": 40.0, "bench.F_s": 1.5, "sensing.L": 300.0}
+    refused = cb.evaluate(problem, {**point, "sensing.order": 2})  # §4's differentiator: 1e3..1e5
+    assert refused["status"] == "failed" and "sensing.L = 300 is outside 1000..100000" in refused["error"]
+    assert cb.evaluate(problem, {**point, "sensing.order": 3})["status"] == "ok"  # §9's: 1e2..1e6

@@ -211,7 +211,9 @@ def cmd_run_ssp(args: argparse.Namespace) -> int:
         if value is not None and not value > 0:
             raise CliError(f"cosim: --{name}: must be > 0 (got {value})")
     try:
-        result = run_ssp(args.scenario, out, duration=args.duration, step=args.step, order=args.order)
+        result = run_ssp(args.scenario, out, duration=args.duration, step=args.step, order=args.order,
+                         exchange_in_initialization=args.exchange_in_initialization,
+                         nanosecond_grid=args.nanosecond_grid)
     except SSPError as exc:
         raise CliError(f"cosim: {exc}") from None
     m = result.metrics
@@ -229,7 +231,8 @@ def cmd_export_ssp(args: argparse.Namespace) -> int:
     scenario, _ = _load(args.scenario)
     paths = _build_fmus()
     try:
-        print(export_ssp(scenario, args.out, paths))
+        order = args.component_order.split(",") if args.component_order else None
+        print(export_ssp(scenario, args.out, paths, component_order=order))
     except SSPError as exc:
         raise CliError(f"cosim: {exc}") from None
     return EXIT_OK
@@ -240,8 +243,9 @@ def cmd_run(args: argparse.Namespace) -> int:
 
     if args.scenario and args.scenario.endswith(".ssp"):
         return cmd_run_ssp(args)
-    if args.step is not None or args.order is not None:
-        raise CliError("cosim: --step and --order apply to an .ssp file; a scenario sets them in master:")
+    if args.step is not None or args.order is not None or args.exchange_in_initialization or args.nanosecond_grid:
+        raise CliError("cosim: --step, --order, --exchange-in-initialization and --nanosecond-grid apply to an "
+                       ".ssp file; a scenario sets its step and order in master:")
     scenario, _ = _load(args.scenario)
     scenario = _with_duration(scenario, args.duration)
     out = Path(args.out) if args.out else Path("results") / scenario.name
@@ -506,12 +510,23 @@ def parser() -> argparse.ArgumentParser:
     r.add_argument("--duration", type=float, help="override the simulated time (s)")
     r.add_argument("--step", type=float, help="an .ssp's communication step (s) (default: the file's)")
     r.add_argument("--order", choices=("gauss-seidel", "jacobi"), help="an .ssp's stepping order (default: the file's)")
+    r.add_argument("--exchange-in-initialization", action="store_true",
+                   help="an .ssp: set every connected input from its source's output in initialisation mode, "
+                        "before fmi2ExitInitializationMode, as libcosim does (default: only after it, as the "
+                        "native run does)")
+    r.add_argument("--nanosecond-grid", action="store_true",
+                   help="an .ssp: communication points in whole nanoseconds, t_k = k*h_ns/1e9, each step "
+                        "t_{k+1} - t_k long, as libcosim computes them (default: t_k = k*h, every step h)")
     r.set_defaults(func=cmd_run)
     x = sub.add_parser("export-ssp", help="write a scenario as an SSP 1.0 archive of four FMUs",
                        description="Write the scenario's system (controller, load PID, bench, references) as an "
                                    "SSP 1.0 archive any SSP tool can run; `cosim run FILE.ssp` runs it.")
     x.add_argument("scenario", help="scenario YAML")
     x.add_argument("--out", required=True, metavar="FILE.ssp", help="the archive to write")
+    x.add_argument("--component-order", metavar="A,B,C,D",
+                   help="the components' order in the file (default: controller,load_pid,bench,reference, the "
+                        "one that reproduces the native run; bench,controller,load_pid,reference steps as "
+                        "libcosim does under --order jacobi)")
     x.set_defaults(func=cmd_export_ssp)
     t = sub.add_parser("table", help="the paper's Table I from the four paper scenarios",
                        description="Run the four paper scenarios and write Table I (Markdown and CSV) beside "

@@ -2,7 +2,8 @@
 
 The master owns a *bus*: one float per signal, named ``block.variable`` (``bench.y``,
 ``load_pid.u_load``, ``controller.u``, ``F_ref``). Connections copy a bus signal into a slave input
-before the slave steps. Time is ``t_k = t0 + k*h`` from the integer step counter ``k``.
+before the slave steps. Time is ``t_k = t0 + k*h`` from the integer step counter ``k`` (or, with
+:attr:`Master.nanosecond_grid`, libcosim's whole nanoseconds).
 
 One macro step ``k`` (docs/model.md §5), for the slaves in the order they were added:
 
@@ -142,6 +143,17 @@ class Master:
     #: before the first step, let each slave in order take its inputs from the bus and give its
     #: outputs once (the start values resolved as far as the order allows; no slave steps)
     settle: bool = False
+    #: exchange the connections in initialisation mode, as libcosim does: every slave enters
+    #: initialisation mode and gives its outputs; then, as many times as there are slaves, each
+    #: slave in order takes its inputs from the bus and gives its outputs; then every slave exits
+    #: initialisation mode. An FMU's start state may then depend on its inputs (the bench's valve
+    #: opening starts from the first command instead of from the input's start value). Needs
+    #: slaves with ``enter_initialization`` and ``exit_initialization`` (the FMU slaves).
+    exchange_in_initialization: bool = False
+    #: communication points on a grid of whole nanoseconds, as libcosim computes them:
+    #: ``t_k = (t0_ns + k*h_ns)/1e9`` and each step's size ``t_{k+1} - t_k`` (which varies in its
+    #: last bits), instead of ``t_k = t0 + k*h`` with the one size ``h``
+    nanosecond_grid: bool = False
     #: the bus after the last macro step of the last run (the signals at ``t_N``)
     final_bus: list[float] = field(default_factory=list)
     slaves: list[Slave] = field(default_factory=list)
@@ -262,15 +274,16 @@ class Master:
                 log.listener = self._events
         k = 0
         try:
-            for _i, slave in enumerate(self.slaves):
-                slave.setup(t0, parameters.get(slave.name, {}))
-                for j, value in enumerate(slave.get_outputs()):
-                    bus[self.signals.index(f"{slave.name}.{slave.outputs[j]}")] = value
+            if self.exchange_in_initialization:
+                self._initialize_exchanging(t0, parameters, plans, bus)
+            else:
+                for slave in self.slaves:
+                    slave.setup(t0, parameters.get(slave.name, {}))
+                    self._read_outputs(slave, bus)
             if self.settle:
                 for slave, plan in zip(self.slaves, plans):
                     slave.set_inputs([bus[i] for i in plan])
-                    first = self.signals.index(f"{slave.name}.{slave.outputs[0]}")
-                    bus[first:first + len(slave.outputs)] = slave.get_outputs()
+                    self._read_outputs(slave, bus)
             alarm = self._alarm()
             if alarm is not None:  # an error or domain warning at initialisation
                 raise self._alarm_error(alarm, 0)
@@ -295,6 +308,40 @@ class Master:
                 if log is not None:
                     log.listener = None
         return k
+
+    def _times(self) -> Callable[[int], tuple[float, float]]:
+        """``k -> (t_k, size of step k)`` on the run's time grid (see :attr:`nanosecond_grid`)."""
+        h, t0 = self.step, self.start_time
+        if not self.nanosecond_grid:
+            return lambda k: (t0 + k * h, h)
+        t0_ns, h_ns = round(t0 * 1e9), round(h * 1e9)
+        return lambda k: ((t0_ns + k * h_ns) / 1e9, (t0_ns + (k + 1) * h_ns) / 1e9 - (t0_ns + k * h_ns) / 1e9)
+
+    def _read_outputs(self, slave: Slave, bus: list[float]) -> None:
+        if not slave.outputs:
+            return
+        first = self.signals.index(f"{slave.name}.{slave.outputs[0]}")
+        bus[first:first + len(slave.outputs)] = slave.get_outputs()
+
+    def _initialize_exchanging(self, t0: float, parameters: dict[str, dict[str, float]], plans: list[list[int]],
+                               bus: list[float]) -> None:
+        """Initialise with the connections exchanged in initialisation mode (see
+        :attr:`exchange_in_initialization`). ``len(self.slaves)`` passes in order reach the fixed
+        point of any system whose direct feedthrough chains are shorter than that, whatever the
+        order (libcosim makes as many Jacobi iterations, which reach the same point)."""
+        for slave in self.slaves:
+            if not hasattr(slave, "enter_initialization"):
+                raise ValueError(f"exchange_in_initialization: the slave {slave.name!r} has no initialisation mode")
+        for slave in self.slaves:
+            slave.enter_initialization(t0, parameters.get(slave.name, {}))
+            self._read_outputs(slave, bus)
+        for _ in self.slaves:
+            for slave, plan in zip(self.slaves, plans):
+                slave.set_inputs([bus[i] for i in plan])
+                self._read_outputs(slave, bus)
+        for slave in self.slaves:
+            slave.exit_initialization()
+            self._read_outputs(slave, bus)
 
     def messages(self) -> list[dict]:
         """The messages of status warning or worse the slaves logged in the last run (each once,
@@ -354,6 +401,7 @@ class Master:
         Reference rows and sources are converted to Python floats one chunk at a time, so memory
         does not grow with the run length."""
         h, t0 = self.step, self.start_time
+        grid, times = self.nanosecond_grid, self._times()
         jacobi = self.order == "jacobi"
         stepping = []
         for slave, plan in zip(self.slaves, plans):
@@ -381,7 +429,10 @@ class Master:
                 ref_rows = ctrl.reference(k0, k1).T.tolist() if ctrl is not None else None
                 src_rows = [(i, v(k0, k1).tolist()) for i, v in src]
                 for k in range(k0, k1):
-                    t = t0 + k * h
+                    if grid:
+                        t, h = times(k)
+                    else:
+                        t = t0 + k * h
                     for i, values in src_rows:
                         bus[i] = values[k - k0]
                     if ctrl is not None:
@@ -445,8 +496,9 @@ class Master:
 
         h, t0 = self.step, self.start_time
         first = [self.signals.index(f"{s.name}.{s.outputs[0]}") for s in self.slaves]
+        grid = (round(t0 * 1e9), round(h * 1e9)) if self.nanosecond_grid else None
         kernel = Kernel(self.slaves, plans, first, len(bus_list), t0, h, self.order == "jacobi", CHUNK,
-                        sources=[i for i, _ in src])
+                        sources=[i for i, _ in src], nanosecond_grid=grid)
         bus = kernel.bus
         bus[:] = bus_list
         twin = self._compiled_twin(ctrl)
@@ -495,6 +547,7 @@ class Master:
     def _steps_python_controller(self, kernel, n_steps, src, ctrl, observers, progress, stop) -> int:
         """The macro steps with the controller called from Python: one kernel call per step."""
         h, t0 = self.step, self.start_time
+        grid, times = self.nanosecond_grid, self._times()
         bus = kernel.bus
         call, context = kernel.call, kernel.context
         controls: list[ControlOutput] = []
@@ -518,7 +571,7 @@ class Master:
             ref_rows = ctrl.reference(k0, k1).T.tolist()
             kernel.load_chunk([v(k0, k1) for _, v in src], k0, k1)
             for k in range(k0, k1):
-                t = t0 + k * h
+                t = times(k)[0] if grid else t0 + k * h
                 try:
                     out = control_step(t, make_measurement(measure(bus)), make_reference(ref_rows[k - k0]))
                 except Exception:  # a user controller's error: the steps before it are kept

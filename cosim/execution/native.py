@@ -14,7 +14,7 @@ of its source, under ``build/native/`` of the project.
 from __future__ import annotations
 
 import ctypes
-from ctypes import POINTER, c_double, c_int, c_size_t, c_uint, c_void_p
+from ctypes import POINTER, c_double, c_int, c_longlong, c_size_t, c_uint, c_void_p
 from functools import lru_cache
 from pathlib import Path
 
@@ -64,6 +64,8 @@ class _Context(ctypes.Structure):
         ("control_first", c_size_t),
         ("timing", c_int),
         ("ns", POINTER(c_double)),
+        ("start_ns", c_longlong),
+        ("step_ns", c_longlong),
     ]
 
 
@@ -86,7 +88,7 @@ class Kernel:
     CALLS = ("fmi2SetReal", "fmi2DoStep", "fmi2GetReal", "the compiled controller")
 
     def __init__(self, slaves, plans, out_first, n_bus: int, t0: float, h: float, jacobi: bool, block: int,
-                 sources: list[int] = ()) -> None:
+                 sources: list[int] = (), nanosecond_grid: tuple[int, int] | None = None) -> None:
         self._lib = library()
         self.slaves = slaves
         self.bus = (c_double * n_bus)()
@@ -117,6 +119,8 @@ class Kernel:
         #: Nanoseconds spent per part when timing is on: ``[0]`` the compiled controller, then each slave.
         self.ns = np.zeros(1 + len(slaves))
         self._ctx.ns = self.ns.ctypes.data_as(POINTER(c_double))
+        if nanosecond_grid is not None:  # (start, step) in ns: libcosim's communication points
+            self._ctx.start_ns, self._ctx.step_ns = nanosecond_grid
         self.reference = np.zeros((block, 4))
         self._ctx.reference = self.reference.ctypes.data_as(POINTER(c_double))
         self.twin = None

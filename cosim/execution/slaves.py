@@ -2,7 +2,9 @@
 
 Call order (the master keeps it; a slave may rely on it):
 
-1. ``setup(start_time, parameters)`` once: instantiate, set parameters, initialise.
+1. ``setup(start_time, parameters)`` once: instantiate, set parameters, initialise. An FMU slave
+   offers its two halves too, ``enter_initialization`` and ``exit_initialization``, between which
+   ``set_inputs`` and ``get_outputs`` act in initialisation mode.
 2. Every macro step ``k``: ``set_inputs(values)`` (in the order of ``inputs``), possibly
    ``get_outputs()`` (then at ``t_k``, reflecting the inputs just set: direct feedthrough),
    ``do_step(t_k, h)``, then ``get_outputs()`` at ``t_{k+1}``.
@@ -174,6 +176,13 @@ class FMUSlave:
             self._logger(f"{self.name}: {text}")
 
     def setup(self, start_time: float, parameters: Mapping[str, float]) -> None:
+        self.enter_initialization(start_time, parameters)
+        self.exit_initialization()
+
+    def enter_initialization(self, start_time: float, parameters: Mapping[str, float]) -> None:
+        """The first half of :meth:`setup`: instantiate, set the parameters, enter initialisation
+        mode. Until :meth:`exit_initialization`, ``set_inputs`` and ``get_outputs`` act on the
+        FMU in initialisation mode (the master's ``exchange_in_initialization``)."""
         if not self._reset():
             self._instantiate()
         fmu = self._fmu
@@ -188,9 +197,15 @@ class FMUSlave:
                 else:
                     fmu.setReal([var.valueReference], [float(value)])
             fmu.enterInitializationMode()
-            fmu.exitInitializationMode()
         except SlaveError:
             raise
+        except Exception as exc:
+            raise SlaveError(f"{self.name}: initialisation failed: {self._why(exc)}") from None
+
+    def exit_initialization(self) -> None:
+        """The second half of :meth:`setup`: ``fmi2ExitInitializationMode``."""
+        try:
+            self._fmu.exitInitializationMode()
         except Exception as exc:
             raise SlaveError(f"{self.name}: initialisation failed: {self._why(exc)}") from None
 
@@ -382,10 +397,10 @@ class DirectFMUSlave(FMUSlave):
     the values passed are the same, so results are bit-identical to :class:`FMUSlave`'s.
     """
 
-    def setup(self, start_time: float, parameters: Mapping[str, float]) -> None:
+    def enter_initialization(self, start_time: float, parameters: Mapping[str, float]) -> None:
         from ctypes import c_double, c_int, c_size_t, c_uint, c_void_p
 
-        super().setup(start_time, parameters)
+        super().enter_initialization(start_time, parameters)
         dll = self._fmu.dll
         # Fresh function objects: FMPy's own carry argtypes and Python wrappers.
         self._c_set = dll._FuncPtr(("fmi2SetReal", dll))

@@ -370,12 +370,19 @@ def _paper_metrics(signals: list[str], applied: list[str], bus: np.ndarray, inpu
 
 
 def run_ssp(path: str | Path, out_dir: str | Path | None = None, *, duration: float | None = None,
-            step: float | None = None, order: str | None = None, timing: bool = False) -> SSPResult:
+            step: float | None = None, order: str | None = None, timing: bool = False,
+            exchange_in_initialization: bool = False, nanosecond_grid: bool = False) -> SSPResult:
     """Run the SSP archive (or the folder holding ``SystemStructure.ssd``) ``path``.
 
     ``duration``, ``step`` and ``order`` default to the file's default experiment and master
-    annotation (step: required from one or the other). Writes ``trace.csv`` and ``metrics.json``
-    into ``out_dir`` when given. Raises :class:`SSPError` for a file it cannot run.
+    annotation (step: required from one or the other). ``exchange_in_initialization``: set the
+    connected inputs in initialisation mode too, as libcosim does (see
+    :attr:`~cosim.execution.master.Master.exchange_in_initialization`); by default they are
+    first set after ``fmi2ExitInitializationMode``, as in the native run. ``nanosecond_grid``:
+    communication points and step sizes from whole nanoseconds, as libcosim computes them (see
+    :attr:`~cosim.execution.master.Master.nanosecond_grid`). Writes ``trace.csv``
+    and ``metrics.json`` into ``out_dir`` when given. Raises :class:`SSPError` for a file it
+    cannot run.
     """
     path = Path(path)
     work = Path(tempfile.mkdtemp(prefix="cosim-ssp-"))
@@ -400,12 +407,14 @@ def run_ssp(path: str | Path, out_dir: str | Path | None = None, *, duration: fl
             system = read_ssd(ssd, root)
         except SSPError as exc:  # read_ssd names the file inside; say which archive
             raise SSPError(f"{path}: {exc}") from None
-        return _run_system(system, path, out_dir, duration, step, order, timing)
+        return _run_system(system, path, out_dir, duration, step, order, timing, exchange_in_initialization,
+                           nanosecond_grid)
     finally:
         shutil.rmtree(work, ignore_errors=True)
 
 
-def _run_system(system: System, path: Path, out_dir, duration, step, order, timing) -> SSPResult:
+def _run_system(system: System, path: Path, out_dir, duration, step, order, timing,
+                exchange_in_initialization, nanosecond_grid) -> SSPResult:
     duration = duration if duration is not None else system.duration
     step = step if step is not None else system.step
     order = order or system.order
@@ -444,7 +453,8 @@ def _run_system(system: System, path: Path, out_dir, duration, step, order, timi
                     raise SSPError(f"{path}: input {comp.name}.{i} has two connections")
                 sources.setdefault(comp.name, {})[i] = f"{a}.{o}"
         slaves.append(DirectFMUSlave(comp.fmu, comp.name, inputs=ins, outputs=outs))
-    master = Master(step=step, order=order, settle=True, timing=timing)
+    master = Master(step=step, order=order, settle=True, timing=timing,
+                    exchange_in_initialization=exchange_in_initialization, nanosecond_grid=nanosecond_grid)
     for slave in slaves:
         master.add_slave(slave)
     for a, o, b, i in system.connections:
@@ -463,11 +473,14 @@ def _run_system(system: System, path: Path, out_dir, duration, step, order, timi
     bus, inputs = table[:, :n_bus], table[:, n_bus:]
     final = np.asarray(master.final_bus, dtype=float) if status == "ok" else np.full(n_bus, np.nan)
     full = np.vstack([bus, final[None, :]]) if status == "ok" else bus
-    trace = {"time": np.arange(full.shape[0]) * step, **{s: full[:, j] for j, s in enumerate(master.signals)}}
+    k = np.arange(full.shape[0])
+    time = k * round(step * 1e9) / 1e9 if nanosecond_grid else k * step
+    trace = {"time": time, **{s: full[:, j] for j, s in enumerate(master.signals)}}
     metrics: dict[str, Any] = {
         **_paper_metrics(master.signals, applied, bus, inputs, final, order, step),
         "status": status, "error": error, "steps": bus.shape[0], "steps_planned": n_steps, "order": order,
         "step": step, "system": system.name, "components": names,
+        "exchange_in_initialization": exchange_in_initialization, "nanosecond_grid": nanosecond_grid,
     }
     if timing:
         metrics["timings_s"] = dict(master.timings)

@@ -256,23 +256,60 @@ def test_archives_that_cannot_run_or_be_written_are_one_line_naming_them(exporte
 # -- other tools -----------------------------------------------------------------------------
 
 
+def test_exchange_in_initialization_changes_only_an_fmu_whose_start_depends_on_its_inputs(fmus, tmp_path):
+    """With the inputs set in initialisation mode the bench's valve opening starts from the first
+    command (its start value is w(u), docs/model.md §2): the nominal bench has no valve lag, so
+    the run is the native one bit for bit; the paper bench's lagged valve starts elsewhere."""
+    nominal = scenario("nominal-switching")
+    assert nominal.bench["tau_valve"] == 0.0
+    native = run_scenario(nominal, plots=False)
+    exchanged = run_ssp(export_ssp(nominal, tmp_path / "n.ssp", fmus), exchange_in_initialization=True)
+    n = native.trace["y"].size
+    assert exchanged.metrics["exchange_in_initialization"] is True
+    assert np.array_equal(native.trace["y"], exchanged.trace["bench.y"][:n])
+    assert np.array_equal(native.trace["u"], exchanged.trace["controller.u"][1:n + 1])
+    assert native.metrics["energy"] == exchanged.metrics["energy"]
+    paper = export_ssp(scenario("switching"), tmp_path / "p.ssp", fmus)
+    after, during = (run_ssp(paper, exchange_in_initialization=x).trace["bench.y"] for x in (False, True))
+    assert after[0] == during[0] and np.max(np.abs(after - during)) > 1e-6
+
+
+def test_the_nanosecond_grid_is_libcosims_time_arithmetic(fmus, tmp_path):
+    """Communication points k*h_ns/1e9 and step sizes t_{k+1} - t_k: the trace's times are those
+    points, and the run differs from the one on t_k = k*h only in the last bits."""
+    path = export_ssp(scenario("nominal-switching", duration=0.2), tmp_path / "g.ssp", fmus)
+    grid, plain = run_ssp(path, nanosecond_grid=True), run_ssp(path)
+    k = np.arange(1001)
+    assert np.array_equal(grid.trace["time"], k * 200_000 / 1e9)
+    assert grid.metrics["nanosecond_grid"] is True
+    assert not np.array_equal(grid.trace["bench.y"], plain.trace["bench.y"])
+    assert np.max(np.abs(grid.trace["bench.y"] - plain.trace["bench.y"])) < 1e-12
+
+
 @pytest.mark.slow
-def test_libcosimpy_runs_the_ssp_as_this_master_does(fmus, system_deps, tmp_path):
-    """libcosim's fixed-step algorithm steps every FMU on the outputs of the step before: this
-    master's Jacobi with the bench first. A bench without valve lag, since libcosim sets the
-    inputs in initialisation mode (the valve state starts at the first command); a switching law
-    with the differentiator, since libcosim ignores Enumeration parameters (FMU defaults)."""
-    s = scenario("nominal-switching", duration=5.0)
-    assert s.bench["tau_valve"] == 0.0 and s.controller.type == "switching" and s.sensing.mode == "differentiator"
+def test_libcosimpy_runs_the_paper_ssp_as_this_master_does(fmus, system_deps, tmp_path):
+    """libcosim's fixed-step algorithm steps every FMU on the outputs of the step before (this
+    master's Jacobi with the bench first), sets the connected inputs in initialisation mode
+    (``exchange_in_initialization``) and steps on whole nanoseconds (``nanosecond_grid``). The
+    paper's switching run, 5 s: the same ``y`` to 1e-9 m; without either option it is not."""
+    s = scenario("switching", duration=5.0)
+    assert s.bench["tau_valve"] > 0.0
     path = export_ssp(s, tmp_path / "lc.ssp", fmus, component_order=LIBCOSIM_ORDER)
     zipfile.ZipFile(path).extractall(tmp_path / "lc")
     proc = subprocess.run([sys.executable, str(SCRIPTS / "run_ssp_libcosimpy.py"), str(tmp_path / "lc"), "5.0",
                            repr(H)], capture_output=True, text=True, timeout=300, check=False)
     assert proc.returncode == 0, proc.stderr[-2000:]
     y = np.array(json.loads(proc.stdout.splitlines()[-1])["y"])
-    ours = run_ssp(path, order="jacobi").trace["bench.y"]
-    assert y.shape == ours.shape
-    assert np.max(np.abs(y - ours)) < 1e-9
+
+    def ours(exchange: bool, grid: bool) -> np.ndarray:
+        return run_ssp(path, order="jacobi", exchange_in_initialization=exchange, nanosecond_grid=grid).trace["bench.y"]
+
+    same = ours(True, True)
+    assert y.shape == same.shape
+    assert np.max(np.abs(y - same)) < 1e-9
+    assert np.max(np.abs(same)) > 1e-2  # the carriage followed the reference
+    assert np.max(np.abs(y - ours(False, True))) > 1e-6  # the valve starts closed
+    assert np.max(np.abs(y - ours(True, False))) > 1e-9  # last bits of time, grown by the switching law
 
 
 def test_fmpy_simulate_ssp_runs_it(fmus, tmp_path):

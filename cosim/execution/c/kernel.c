@@ -2,7 +2,9 @@
  *
  * The Python master computes the controller's command at t_k, writes it on the bus, then calls
  * cosim_macro_step(ctx, row) for step k = k0 + row, at t_k = t0 + k*h (the same IEEE operations
- * as the Python master's, so the same bits). This function does exactly what Master._loop does for FMU
+ * as the Python master's, so the same bits). With ctx->step_ns > 0 the communication points are
+ * whole nanoseconds instead, as libcosim computes them: t_k = (start_ns + k*step_ns)/1e9 and the
+ * step size t_{k+1} - t_k, which differs from step to step in its last bits. This function does exactly what Master._loop does for FMU
  * slaves, in the same order and with the same values, so its results are bit-identical:
  *
  *   Gauss-Seidel: row <- bus (the bus at t_k); for each slave in order: gather its inputs from
@@ -72,6 +74,9 @@ typedef struct {
     /* timing: if set, nanoseconds summed per part: [0] controller, [1 + i] slave i */
     int timing;
     double *ns;
+    /* the nanosecond time grid, when step_ns > 0 */
+    long long start_ns;
+    long long step_ns;
 } cosim_context;
 
 enum { FMI2_WARNING = 1 };
@@ -110,10 +115,10 @@ static int get_outputs(cosim_context *ctx, size_t i) {
     return status > FMI2_WARNING ? fail(ctx, i, 2, status) : 0;
 }
 
-static int step(cosim_context *ctx, size_t i, double t) {
+static int step(cosim_context *ctx, size_t i, double t, double h) {
     cosim_slave *s = &ctx->slaves[i];
     double t0 = ctx->timing ? now_ns() : 0.0;
-    int status = s->do_step(s->component, t, ctx->h, 1);
+    int status = s->do_step(s->component, t, h, 1);
     if (ctx->timing) ctx->ns[1 + i] += now_ns() - t0;
     return status > FMI2_WARNING ? fail(ctx, i, 1, status) : 0;
 }
@@ -135,8 +140,16 @@ static int control(cosim_context *ctx, size_t row, double t) {
     return status;
 }
 
+/* The communication point t_k (see the top of the file). */
+static double time_of(const cosim_context *ctx, size_t k) {
+    if (ctx->step_ns > 0) return (double)(ctx->start_ns + (long long)k * ctx->step_ns) / 1e9;
+    return ctx->t0 + (double)k * ctx->h;
+}
+
 static int macro_step(cosim_context *ctx, size_t row, int with_control) {
-    double t = ctx->t0 + (double)(ctx->k0 + row) * ctx->h;
+    size_t k = ctx->k0 + row;
+    double t = time_of(ctx, k);
+    double h = ctx->step_ns > 0 ? time_of(ctx, k + 1) - t : ctx->h;
     double *record = ctx->rows + row * ctx->row_len;
     double *applied = record + ctx->n_bus;
     size_t i;
@@ -149,7 +162,7 @@ static int macro_step(cosim_context *ctx, size_t row, int with_control) {
         for (i = 0; i < ctx->n_slaves; i++) {
             if ((status = set_inputs(ctx, i, applied)) != 0) return status;
             applied += ctx->slaves[i].n_in;
-            if ((status = step(ctx, i, t)) != 0) return status;
+            if ((status = step(ctx, i, t, h)) != 0) return status;
             if ((status = get_outputs(ctx, i)) != 0) return status;
         }
         return 0;
@@ -161,7 +174,7 @@ static int macro_step(cosim_context *ctx, size_t row, int with_control) {
     }
     memcpy(record, ctx->bus, ctx->n_bus * sizeof(double));
     for (i = 0; i < ctx->n_slaves; i++)
-        if ((status = step(ctx, i, t)) != 0) return status;
+        if ((status = step(ctx, i, t, h)) != 0) return status;
     for (i = 0; i < ctx->n_slaves; i++)
         if ((status = get_outputs(ctx, i)) != 0) return status;
     return 0;

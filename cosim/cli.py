@@ -232,7 +232,8 @@ def cmd_export_ssp(args: argparse.Namespace) -> int:
     paths = _build_fmus()
     try:
         order = args.component_order.split(",") if args.component_order else None
-        print(export_ssp(scenario, args.out, paths, component_order=order))
+        print(export_ssp(scenario, args.out, paths, component_order=order,
+                         integer_enumerations=args.integer_enumerations))
     except SSPError as exc:
         raise CliError(f"cosim: {exc}") from None
     return EXIT_OK
@@ -527,6 +528,10 @@ def parser() -> argparse.ArgumentParser:
                    help="the components' order in the file (default: controller,load_pid,bench,reference, the "
                         "one that reproduces the native run; bench,controller,load_pid,reference steps as "
                         "libcosim does under --order jacobi)")
+    x.add_argument("--integer-enumerations", action="store_true",
+                   help="declare the FMUs' Enumeration parameters (the law type, the sensing chain) as Integers "
+                        "in the archive's copies, for libcosim, which ignores Enumeration variables and their "
+                        "bindings (the binary is unchanged)")
     x.set_defaults(func=cmd_export_ssp)
     t = sub.add_parser("table", help="the paper's Table I from the four paper scenarios",
                        description="Run the four paper scenarios and write Table I (Markdown and CSV) beside "

@@ -26,6 +26,7 @@ before the controller steps); the metrics take the command each step applied, in
 
 from __future__ import annotations
 
+import io
 import json
 import math
 import os
@@ -203,13 +204,52 @@ def ssd_text(name: str, components: list[Component], connections: list[tuple[str
     return "\n".join(lines)
 
 
+def enumerations_as_integers(fmu: Path) -> bytes:
+    """The FMU ``fmu`` (its bytes) with every Enumeration variable declared an Integer of the same
+    range and start, for tools that drop Enumeration variables (libcosim ignores them and their
+    SSP parameter bindings, so the FMU would run on its defaults). FMI 2.0 reads and sets an
+    Enumeration with ``fmi2GetInteger``/``fmi2SetInteger``, so the binary, and the GUID it checks,
+    stay as they are; the unused type definitions are dropped."""
+    with zipfile.ZipFile(fmu) as zf:
+        entries = {info: zf.read(info) for info in zf.infolist()}
+    info = next(i for i in entries if i.filename == "modelDescription.xml")
+    root = ET.fromstring(entries[info], parser=ET.XMLParser(target=ET.TreeBuilder(insert_comments=True)))
+    types = {s.get("name"): [int(item.get("value")) for item in s.iterfind("Enumeration/Item")]
+             for s in root.iterfind("TypeDefinitions/SimpleType")}
+    for var in root.iterfind("ModelVariables/ScalarVariable"):
+        enum = var.find("Enumeration")
+        if enum is not None:
+            values = types[enum.get("declaredType")]
+            enum.tag = "Integer"
+            start = enum.get("start")
+            enum.attrib.clear()
+            enum.attrib.update({"min": str(min(values)), "max": str(max(values))})
+            if start is not None:
+                enum.set("start", start)
+    definitions = root.find("TypeDefinitions")
+    if definitions is not None:
+        for s in list(definitions):
+            if s.find("Enumeration") is not None:
+                definitions.remove(s)
+        if not len(definitions):
+            root.remove(definitions)
+    entries[info] = b'<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="utf-8") + b"\n"
+    buffer = io.BytesIO()
+    with zipfile.ZipFile(buffer, "w", zipfile.ZIP_DEFLATED) as zf:
+        for entry, data in entries.items():
+            zf.writestr(entry, data)
+    return buffer.getvalue()
+
+
 def export_ssp(scenario: Scenario, out: str | Path, fmus: dict[str, Path] | None = None,
-               component_order: list[str] | None = None) -> Path:
+               component_order: list[str] | None = None, integer_enumerations: bool = False) -> Path:
     """Write ``scenario`` as the SSP 1.0 archive ``out`` (written whole, then moved into place).
 
     ``component_order`` changes the order of the components in the file (the default is the one
     that reproduces the native run); with the bench first, this project's Jacobi steps as
     libcosim's fixed-step algorithm does (every input the output of the step before).
+    ``integer_enumerations``: the FMUs in the archive declare their Enumeration parameters as
+    Integers (:func:`enumerations_as_integers`), so that libcosim applies their bindings.
     """
     from fmu_plant.build import build_all
 
@@ -230,7 +270,10 @@ def export_ssp(scenario: Scenario, out: str | Path, fmus: dict[str, Path] | None
         with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zf:
             zf.writestr("SystemStructure.ssd", text)
             for comp in components:
-                zf.write(comp.fmu, f"resources/{comp.fmu.name}")
+                if integer_enumerations:
+                    zf.writestr(f"resources/{comp.fmu.name}", enumerations_as_integers(comp.fmu))
+                else:
+                    zf.write(comp.fmu, f"resources/{comp.fmu.name}")
         os.chmod(tmp, 0o644)
         os.replace(tmp, out)
     except OSError as exc:  # a read-only or full disk, a folder named out, a file above it
@@ -499,4 +542,4 @@ def _run_system(system: System, path: Path, out_dir, duration, step, order, timi
     return SSPResult(trace, metrics, status, error)
 
 
-__all__ = ["SSPError", "export_ssp", "read_ssd", "run_ssp"]
+__all__ = ["SSPError", "enumerations_as_integers", "export_ssp", "read_ssd", "run_ssp"]

@@ -286,6 +286,16 @@ def test_the_nanosecond_grid_is_libcosims_time_arithmetic(fmus, tmp_path):
     assert np.max(np.abs(grid.trace["bench.y"] - plain.trace["bench.y"])) < 1e-12
 
 
+def _libcosimpy_y(path: Path, duration: float) -> np.ndarray:
+    """``bench.y`` at every communication point of libcosimpy's run of the archive ``path``."""
+    folder = path.with_suffix("")
+    zipfile.ZipFile(path).extractall(folder)
+    proc = subprocess.run([sys.executable, str(SCRIPTS / "run_ssp_libcosimpy.py"), str(folder), repr(duration),
+                           repr(H)], capture_output=True, text=True, timeout=300, check=False)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    return np.array(json.loads(proc.stdout.splitlines()[-1])["y"])
+
+
 @pytest.mark.slow
 def test_libcosimpy_runs_the_paper_ssp_as_this_master_does(fmus, system_deps, tmp_path):
     """libcosim's fixed-step algorithm steps every FMU on the outputs of the step before (this
@@ -295,11 +305,7 @@ def test_libcosimpy_runs_the_paper_ssp_as_this_master_does(fmus, system_deps, tm
     s = scenario("switching", duration=5.0)
     assert s.bench["tau_valve"] > 0.0
     path = export_ssp(s, tmp_path / "lc.ssp", fmus, component_order=LIBCOSIM_ORDER)
-    zipfile.ZipFile(path).extractall(tmp_path / "lc")
-    proc = subprocess.run([sys.executable, str(SCRIPTS / "run_ssp_libcosimpy.py"), str(tmp_path / "lc"), "5.0",
-                           repr(H)], capture_output=True, text=True, timeout=300, check=False)
-    assert proc.returncode == 0, proc.stderr[-2000:]
-    y = np.array(json.loads(proc.stdout.splitlines()[-1])["y"])
+    y = _libcosimpy_y(path, 5.0)
 
     def ours(exchange: bool, grid: bool) -> np.ndarray:
         return run_ssp(path, order="jacobi", exchange_in_initialization=exchange, nanosecond_grid=grid).trace["bench.y"]
@@ -312,15 +318,40 @@ def test_libcosimpy_runs_the_paper_ssp_as_this_master_does(fmus, system_deps, tm
     assert np.max(np.abs(y - ours(True, False))) > 1e-9  # last bits of time, grown by the switching law
 
 
-def test_fmpy_simulate_ssp_runs_it(fmus, tmp_path):
+@pytest.mark.slow
+def test_libcosimpy_applies_the_law_type_of_an_integer_enumerations_export(fmus, system_deps, tmp_path):
+    """libcosim drops Enumeration variables and their bindings: the twisting law's archive runs
+    the FMU's default law (switching) there. With the enumerations declared Integers it runs the
+    twisting law, as this master does; this master runs both archives alike, bit for bit."""
+    from fmpy.validation import validate_fmu
+
+    s = scenario("twisting", duration=0.5)
+    plain, integer = (export_ssp(s, tmp_path / f"{name}.ssp", fmus, component_order=LIBCOSIM_ORDER,
+                                 integer_enumerations=name == "integer") for name in ("plain", "integer"))
+    ours = run_ssp(integer, order="jacobi", exchange_in_initialization=True, nanosecond_grid=True).trace["bench.y"]
+    assert np.array_equal(ours, run_ssp(plain, order="jacobi", exchange_in_initialization=True,
+                                        nanosecond_grid=True).trace["bench.y"])
+    assert np.max(np.abs(_libcosimpy_y(integer, 0.5) - ours)) < 1e-9
+    assert np.max(np.abs(_libcosimpy_y(plain, 0.5) - ours)) > 1e-6
+    with zipfile.ZipFile(integer) as zf:
+        (tmp_path / "controller.fmu").write_bytes(zf.read("resources/SlidingModeController.fmu"))
+    assert validate_fmu(str(tmp_path / "controller.fmu")) == []
+    variables = ssp._variables(tmp_path / "controller.fmu")
+    assert (variables["type"].type, variables["type"].min, variables["type"].max, variables["type"].start) == \
+        ("Integer", "0", "3", "2")
+
+
+@pytest.mark.parametrize("integer_enumerations", [False, True], ids=["enumerations", "integers"])
+def test_fmpy_simulate_ssp_runs_it(fmus, tmp_path, integer_enumerations):
     """FMPy's loop is libcosim's, with every connector starting at 0: the bench gets 0 V in the first
     step and, in the second, the controller's command for inputs all 0 (p = 0 Pa): it starts two
-    steps late; the trajectories stay within 0.5 mm over 0.2 s."""
+    steps late; the trajectories stay within 0.5 mm over 0.2 s. No option of this master gives
+    FMPy's start (its outputs are not read before the first step), so the band stays."""
     from fmpy.ssp.simulation import simulate_ssp
     from fmpy.ssp.ssd import Parameter, ParameterSet, read_ssd
 
     path = export_ssp(scenario("nominal-switching", duration=0.2), tmp_path / "f.ssp", fmus,
-                      component_order=LIBCOSIM_ORDER)
+                      component_order=LIBCOSIM_ORDER, integer_enumerations=integer_enumerations)
     bindings = ParameterSet(name="bindings")
     for comp in read_ssd(str(path)).system.elements:  # FMPy applies only a ParameterSet it is given
         for b in comp.parameterBindings:

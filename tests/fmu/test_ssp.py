@@ -366,17 +366,23 @@ def test_fmpy_simulate_ssp_runs_it(fmus, tmp_path, integer_enumerations):
     assert 1e-4 < np.max(np.abs(ours)) < 2e-2  # the carriage moved
 
 
-def test_fmu_compliance_checker(fmus, tmp_path):
+@pytest.mark.parametrize(("name", "interface"), [
+    ("ElectropneumaticBench", "cs"), ("ElectropneumaticBench", "me"), ("LoadForcePID", "cs"),
+    ("PaperReference", "cs"), ("SlidingModeController", "cs"),
+])
+def test_fmu_compliance_checker(fmus, tmp_path, name, interface):
+    """The FMU Compliance Checker (fmi-library 2.0.3) on every FMU, co-simulation, and the bench's
+    model exchange (its explicit Euler at the macro step): 0 warnings and 0 errors found, none logged."""
     checker = os.environ.get("FMU_COMPLIANCE_CHECKER") or shutil.which("fmuCheck.linux64")
     if not checker:
         pytest.skip("FMUComplianceChecker is not installed (fmuCheck.linux64 on PATH or $FMU_COMPLIANCE_CHECKER); "
                     "it builds from modelica-tools/FMUComplianceChecker and fmi-library 2.0.3")
-    for name in ("PaperReference", "SlidingModeController"):
-        (tmp_path / name).mkdir()  # where the checker unzips the FMU
-        proc = subprocess.run([checker, "-h", "2e-4", "-s", "0.2", "-l", "3", "-o", str(tmp_path / f"{name}.csv"),
-                               "-z", str(tmp_path / name), str(fmus[name])],
-                              capture_output=True, text=True, timeout=120, check=False)
-        report = proc.stdout + proc.stderr
-        assert proc.returncode == 0, report[-2000:]
-        assert "0 warning(s) and error(s)" in report, report[-2000:]  # what the FMU logged
-        assert "\t0 Warning(s)\n\t0 Error(s)" in report, report[-2000:]  # what the checker found
+    unzipped = tmp_path / "fmu"
+    unzipped.mkdir()  # where the checker unzips the FMU
+    proc = subprocess.run([checker, "-k", interface, "-h", "2e-4", "-s", "0.2", "-l", "3",
+                           "-o", str(tmp_path / "out.csv"), "-z", str(unzipped), str(fmus[name])],
+                          capture_output=True, text=True, timeout=120, check=False)
+    report = proc.stdout + proc.stderr
+    assert proc.returncode == 0, report[-2000:]
+    assert "0 warning(s) and error(s)" in report, report[-2000:]  # what the FMU logged
+    assert "\t0 Warning(s)\n\t0 Error(s)" in report, report[-2000:]  # what the checker found

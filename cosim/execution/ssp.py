@@ -22,6 +22,11 @@ the bench sees the PID's ``u_load(t_{k+1})``: the native master's order. With Ja
 component reads the bus at ``t_k`` after the direct feedthrough is resolved in order. In the
 trace, a Gauss-Seidel row ``t_k`` holds the command applied over ``[t_{k-1}, t_k)`` (the bus
 before the controller steps); the metrics take the command each step applied, in both orders.
+
+libcosim's step semantics, for comparison (docs/model.md §5): Jacobi with the bench first in the
+file (``component_order``), the inputs set in initialisation mode (``exchange_in_initialization``)
+and time in whole nanoseconds (``nanosecond_grid``); it ignores Enumeration variables, which
+``integer_enumerations`` declares as Integers.
 """
 
 from __future__ import annotations

@@ -157,3 +157,35 @@ def test_a_stale_trace_is_removed_when_a_rerun_records_none(tmp_path):
     run_mock(tmp_path, output={"trace": False, "plots": False})
     assert not (tmp_path / "trace.csv").exists()
     assert json.loads((tmp_path / "metrics.json").read_text())["status"] == "ok"
+
+
+def test_the_nanosecond_grid_gives_libcosims_points_and_step_sizes():
+    """The Python loop (the C kernel's is tested with FMUs in tests/fmu/test_ssp.py): t_k = k*h_ns/1e9,
+    each step t_{k+1} - t_k long."""
+    from cosim.execution.slaves import PythonSlave
+
+    calls: list[tuple[float, float]] = []
+
+    class Clock(PythonSlave):
+        def do_step(self, t, h):
+            calls.append((t, h))
+            super().do_step(t, h)
+
+    master = Master(step=2e-4, nanosecond_grid=True)
+    master.add_slave(Clock("clock", (), ("t",), [0.0], lambda x, u, p: [1.0], lambda x, u, p: [x[0]]))
+    assert not master.uses_native()
+    master.run(5000)
+    t = np.arange(5001) * 200_000 / 1e9
+    assert [c[0] for c in calls] == t[:-1].tolist()
+    assert [c[1] for c in calls] == np.diff(t).tolist()
+    assert len({h for _, h in calls}) > 1  # the sizes differ in their last bits
+
+
+def test_exchange_in_initialization_needs_slaves_with_an_initialisation_mode():
+    master = Master(step=1e-3, exchange_in_initialization=True)
+    master.add_slave(mock_bench())
+    master.add_source("u", np.zeros(10))
+    master.connect("u", "bench.u")
+    master.connect("u", "bench.u_load")
+    with pytest.raises(ValueError, match="the slave 'bench' has no initialisation mode"):
+        master.run(10)

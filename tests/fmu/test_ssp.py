@@ -2,7 +2,9 @@
 
 The proofs: the exported SSP is valid SSP 1.0 (FMPy's schemas); `cosim run FILE.ssp` equals the
 native scenario run bit for bit (Gauss-Seidel and Jacobi, ideal and differentiated sensing); the
-controller FMU's declared direct feedthrough is the one it has; libcosimpy and FMPy run the SSP.
+controller FMU's declared direct feedthrough is the one it has; libcosimpy runs the paper's SSP
+as this master does under libcosim's step semantics, and FMPy runs it too; the FMU Compliance
+Checker finds nothing in the four FMUs.
 """
 
 from __future__ import annotations
@@ -219,6 +221,18 @@ def test_cli_export_and_run(tmp_path):
     assert "controller: fmi2DoStep failed" in failed.stderr and "not a multiple" in failed.stderr
     missing = _cosim("run", "none.ssp", cwd=tmp_path)
     assert missing.returncode == 2 and missing.stderr.count("\n") == 1 and "none.ssp" in missing.stderr
+    lc = _cosim("export-ssp", str(s), "--out", "lc.ssp", "--component-order", "bench,controller,load_pid,reference",
+                "--integer-enumerations", cwd=tmp_path)
+    assert lc.returncode == 0, lc.stderr
+    done = _cosim("run", "lc.ssp", "--out", "r3", "--order", "jacobi", "--exchange-in-initialization",
+                  "--nanosecond-grid", cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    metrics = json.loads((tmp_path / "r3" / "metrics.json").read_text())
+    assert metrics["components"][0] == "bench" and metrics["exchange_in_initialization"] and metrics["nanosecond_grid"]
+    wrong = _cosim("export-ssp", str(s), "--out", "w.ssp", "--component-order", "bench,controller", cwd=tmp_path)
+    assert wrong.returncode == 2 and wrong.stderr.count("\n") == 1 and "component_order must name" in wrong.stderr
+    yaml_run = _cosim("run", str(s), "--nanosecond-grid", cwd=tmp_path)
+    assert yaml_run.returncode == 2 and yaml_run.stderr.count("\n") == 1 and "apply to an .ssp file" in yaml_run.stderr
     other = tmp_path / "sine.yaml"
     other.write_text(f"extends: {s}\nname: sine\nreference: {{kind: sine}}\n")
     refused = _cosim("export-ssp", str(other), "--out", "x.ssp", cwd=tmp_path)

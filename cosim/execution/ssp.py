@@ -22,10 +22,16 @@ the bench sees the PID's ``u_load(t_{k+1})``: the native master's order. With Ja
 component reads the bus at ``t_k`` after the direct feedthrough is resolved in order. In the
 trace, a Gauss-Seidel row ``t_k`` holds the command applied over ``[t_{k-1}, t_k)`` (the bus
 before the controller steps); the metrics take the command each step applied, in both orders.
+
+libcosim's step semantics, for comparison (docs/model.md §5): Jacobi with the bench first in the
+file (``component_order``), the inputs set in initialisation mode (``exchange_in_initialization``)
+and time in whole nanoseconds (``nanosecond_grid``); it ignores Enumeration variables, which
+``integer_enumerations`` declares as Integers.
 """
 
 from __future__ import annotations
 
+import io
 import json
 import math
 import os
@@ -203,13 +209,52 @@ def ssd_text(name: str, components: list[Component], connections: list[tuple[str
     return "\n".join(lines)
 
 
+def enumerations_as_integers(fmu: Path) -> bytes:
+    """The FMU ``fmu`` (its bytes) with every Enumeration variable declared an Integer of the same
+    range and start, for tools that drop Enumeration variables (libcosim ignores them and their
+    SSP parameter bindings, so the FMU would run on its defaults). FMI 2.0 reads and sets an
+    Enumeration with ``fmi2GetInteger``/``fmi2SetInteger``, so the binary, and the GUID it checks,
+    stay as they are; the unused type definitions are dropped."""
+    with zipfile.ZipFile(fmu) as zf:
+        entries = {info: zf.read(info) for info in zf.infolist()}
+    info = next(i for i in entries if i.filename == "modelDescription.xml")
+    root = ET.fromstring(entries[info], parser=ET.XMLParser(target=ET.TreeBuilder(insert_comments=True)))
+    types = {s.get("name"): [int(item.get("value")) for item in s.iterfind("Enumeration/Item")]
+             for s in root.iterfind("TypeDefinitions/SimpleType")}
+    for var in root.iterfind("ModelVariables/ScalarVariable"):
+        enum = var.find("Enumeration")
+        if enum is not None:
+            values = types[enum.get("declaredType")]
+            enum.tag = "Integer"
+            start = enum.get("start")
+            enum.attrib.clear()
+            enum.attrib.update({"min": str(min(values)), "max": str(max(values))})
+            if start is not None:
+                enum.set("start", start)
+    definitions = root.find("TypeDefinitions")
+    if definitions is not None:
+        for s in list(definitions):
+            if s.find("Enumeration") is not None:
+                definitions.remove(s)
+        if not len(definitions):
+            root.remove(definitions)
+    entries[info] = b'<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="utf-8") + b"\n"
+    buffer = io.BytesIO()
+    with zipfile.ZipFile(buffer, "w", zipfile.ZIP_DEFLATED) as zf:
+        for entry, data in entries.items():
+            zf.writestr(entry, data)
+    return buffer.getvalue()
+
+
 def export_ssp(scenario: Scenario, out: str | Path, fmus: dict[str, Path] | None = None,
-               component_order: list[str] | None = None) -> Path:
+               component_order: list[str] | None = None, integer_enumerations: bool = False) -> Path:
     """Write ``scenario`` as the SSP 1.0 archive ``out`` (written whole, then moved into place).
 
     ``component_order`` changes the order of the components in the file (the default is the one
     that reproduces the native run); with the bench first, this project's Jacobi steps as
     libcosim's fixed-step algorithm does (every input the output of the step before).
+    ``integer_enumerations``: the FMUs in the archive declare their Enumeration parameters as
+    Integers (:func:`enumerations_as_integers`), so that libcosim applies their bindings.
     """
     from fmu_plant.build import build_all
 
@@ -230,7 +275,10 @@ def export_ssp(scenario: Scenario, out: str | Path, fmus: dict[str, Path] | None
         with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zf:
             zf.writestr("SystemStructure.ssd", text)
             for comp in components:
-                zf.write(comp.fmu, f"resources/{comp.fmu.name}")
+                if integer_enumerations:
+                    zf.writestr(f"resources/{comp.fmu.name}", enumerations_as_integers(comp.fmu))
+                else:
+                    zf.write(comp.fmu, f"resources/{comp.fmu.name}")
         os.chmod(tmp, 0o644)
         os.replace(tmp, out)
     except OSError as exc:  # a read-only or full disk, a folder named out, a file above it
@@ -370,12 +418,19 @@ def _paper_metrics(signals: list[str], applied: list[str], bus: np.ndarray, inpu
 
 
 def run_ssp(path: str | Path, out_dir: str | Path | None = None, *, duration: float | None = None,
-            step: float | None = None, order: str | None = None, timing: bool = False) -> SSPResult:
+            step: float | None = None, order: str | None = None, timing: bool = False,
+            exchange_in_initialization: bool = False, nanosecond_grid: bool = False) -> SSPResult:
     """Run the SSP archive (or the folder holding ``SystemStructure.ssd``) ``path``.
 
     ``duration``, ``step`` and ``order`` default to the file's default experiment and master
-    annotation (step: required from one or the other). Writes ``trace.csv`` and ``metrics.json``
-    into ``out_dir`` when given. Raises :class:`SSPError` for a file it cannot run.
+    annotation (step: required from one or the other). ``exchange_in_initialization``: set the
+    connected inputs in initialisation mode too, as libcosim does (see
+    :attr:`~cosim.execution.master.Master.exchange_in_initialization`); by default they are
+    first set after ``fmi2ExitInitializationMode``, as in the native run. ``nanosecond_grid``:
+    communication points and step sizes from whole nanoseconds, as libcosim computes them (see
+    :attr:`~cosim.execution.master.Master.nanosecond_grid`). Writes ``trace.csv``
+    and ``metrics.json`` into ``out_dir`` when given. Raises :class:`SSPError` for a file it
+    cannot run.
     """
     path = Path(path)
     work = Path(tempfile.mkdtemp(prefix="cosim-ssp-"))
@@ -400,12 +455,14 @@ def run_ssp(path: str | Path, out_dir: str | Path | None = None, *, duration: fl
             system = read_ssd(ssd, root)
         except SSPError as exc:  # read_ssd names the file inside; say which archive
             raise SSPError(f"{path}: {exc}") from None
-        return _run_system(system, path, out_dir, duration, step, order, timing)
+        return _run_system(system, path, out_dir, duration, step, order, timing, exchange_in_initialization,
+                           nanosecond_grid)
     finally:
         shutil.rmtree(work, ignore_errors=True)
 
 
-def _run_system(system: System, path: Path, out_dir, duration, step, order, timing) -> SSPResult:
+def _run_system(system: System, path: Path, out_dir, duration, step, order, timing,
+                exchange_in_initialization, nanosecond_grid) -> SSPResult:
     duration = duration if duration is not None else system.duration
     step = step if step is not None else system.step
     order = order or system.order
@@ -444,7 +501,8 @@ def _run_system(system: System, path: Path, out_dir, duration, step, order, timi
                     raise SSPError(f"{path}: input {comp.name}.{i} has two connections")
                 sources.setdefault(comp.name, {})[i] = f"{a}.{o}"
         slaves.append(DirectFMUSlave(comp.fmu, comp.name, inputs=ins, outputs=outs))
-    master = Master(step=step, order=order, settle=True, timing=timing)
+    master = Master(step=step, order=order, settle=True, timing=timing,
+                    exchange_in_initialization=exchange_in_initialization, nanosecond_grid=nanosecond_grid)
     for slave in slaves:
         master.add_slave(slave)
     for a, o, b, i in system.connections:
@@ -463,11 +521,14 @@ def _run_system(system: System, path: Path, out_dir, duration, step, order, timi
     bus, inputs = table[:, :n_bus], table[:, n_bus:]
     final = np.asarray(master.final_bus, dtype=float) if status == "ok" else np.full(n_bus, np.nan)
     full = np.vstack([bus, final[None, :]]) if status == "ok" else bus
-    trace = {"time": np.arange(full.shape[0]) * step, **{s: full[:, j] for j, s in enumerate(master.signals)}}
+    k = np.arange(full.shape[0])
+    time = k * round(step * 1e9) / 1e9 if nanosecond_grid else k * step
+    trace = {"time": time, **{s: full[:, j] for j, s in enumerate(master.signals)}}
     metrics: dict[str, Any] = {
         **_paper_metrics(master.signals, applied, bus, inputs, final, order, step),
         "status": status, "error": error, "steps": bus.shape[0], "steps_planned": n_steps, "order": order,
         "step": step, "system": system.name, "components": names,
+        "exchange_in_initialization": exchange_in_initialization, "nanosecond_grid": nanosecond_grid,
     }
     if timing:
         metrics["timings_s"] = dict(master.timings)
@@ -486,4 +547,4 @@ def _run_system(system: System, path: Path, out_dir, duration, step, order, timi
     return SSPResult(trace, metrics, status, error)
 
 
-__all__ = ["SSPError", "export_ssp", "read_ssd", "run_ssp"]
+__all__ = ["SSPError", "enumerations_as_integers", "export_ssp", "read_ssd", "run_ssp"]

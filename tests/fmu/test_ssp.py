@@ -2,7 +2,9 @@
 
 The proofs: the exported SSP is valid SSP 1.0 (FMPy's schemas); `cosim run FILE.ssp` equals the
 native scenario run bit for bit (Gauss-Seidel and Jacobi, ideal and differentiated sensing); the
-controller FMU's declared direct feedthrough is the one it has; libcosimpy and FMPy run the SSP.
+controller FMU's declared direct feedthrough is the one it has; libcosimpy runs the paper's SSP
+as this master does under libcosim's step semantics, and FMPy runs it too; the FMU Compliance
+Checker finds nothing in the four FMUs.
 """
 
 from __future__ import annotations
@@ -219,6 +221,18 @@ def test_cli_export_and_run(tmp_path):
     assert "controller: fmi2DoStep failed" in failed.stderr and "not a multiple" in failed.stderr
     missing = _cosim("run", "none.ssp", cwd=tmp_path)
     assert missing.returncode == 2 and missing.stderr.count("\n") == 1 and "none.ssp" in missing.stderr
+    lc = _cosim("export-ssp", str(s), "--out", "lc.ssp", "--component-order", "bench,controller,load_pid,reference",
+                "--integer-enumerations", cwd=tmp_path)
+    assert lc.returncode == 0, lc.stderr
+    done = _cosim("run", "lc.ssp", "--out", "r3", "--order", "jacobi", "--exchange-in-initialization",
+                  "--nanosecond-grid", cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    metrics = json.loads((tmp_path / "r3" / "metrics.json").read_text())
+    assert metrics["components"][0] == "bench" and metrics["exchange_in_initialization"] and metrics["nanosecond_grid"]
+    wrong = _cosim("export-ssp", str(s), "--out", "w.ssp", "--component-order", "bench,controller", cwd=tmp_path)
+    assert wrong.returncode == 2 and wrong.stderr.count("\n") == 1 and "component_order must name" in wrong.stderr
+    yaml_run = _cosim("run", str(s), "--nanosecond-grid", cwd=tmp_path)
+    assert yaml_run.returncode == 2 and yaml_run.stderr.count("\n") == 1 and "apply to an .ssp file" in yaml_run.stderr
     other = tmp_path / "sine.yaml"
     other.write_text(f"extends: {s}\nname: sine\nreference: {{kind: sine}}\n")
     refused = _cosim("export-ssp", str(other), "--out", "x.ssp", cwd=tmp_path)
@@ -256,34 +270,102 @@ def test_archives_that_cannot_run_or_be_written_are_one_line_naming_them(exporte
 # -- other tools -----------------------------------------------------------------------------
 
 
-@pytest.mark.slow
-def test_libcosimpy_runs_the_ssp_as_this_master_does(fmus, system_deps, tmp_path):
-    """libcosim's fixed-step algorithm steps every FMU on the outputs of the step before: this
-    master's Jacobi with the bench first. A bench without valve lag, since libcosim sets the
-    inputs in initialisation mode (the valve state starts at the first command); a switching law
-    with the differentiator, since libcosim ignores Enumeration parameters (FMU defaults)."""
-    s = scenario("nominal-switching", duration=5.0)
-    assert s.bench["tau_valve"] == 0.0 and s.controller.type == "switching" and s.sensing.mode == "differentiator"
-    path = export_ssp(s, tmp_path / "lc.ssp", fmus, component_order=LIBCOSIM_ORDER)
-    zipfile.ZipFile(path).extractall(tmp_path / "lc")
-    proc = subprocess.run([sys.executable, str(SCRIPTS / "run_ssp_libcosimpy.py"), str(tmp_path / "lc"), "5.0",
+def test_exchange_in_initialization_changes_only_an_fmu_whose_start_depends_on_its_inputs(fmus, tmp_path):
+    """With the inputs set in initialisation mode the bench's valve opening starts from the first
+    command (its start value is w(u), docs/model.md §2): the nominal bench has no valve lag, so
+    the run is the native one bit for bit; the paper bench's lagged valve starts elsewhere."""
+    nominal = scenario("nominal-switching")
+    assert nominal.bench["tau_valve"] == 0.0
+    native = run_scenario(nominal, plots=False)
+    exchanged = run_ssp(export_ssp(nominal, tmp_path / "n.ssp", fmus), exchange_in_initialization=True)
+    n = native.trace["y"].size
+    assert exchanged.metrics["exchange_in_initialization"] is True
+    assert np.array_equal(native.trace["y"], exchanged.trace["bench.y"][:n])
+    assert np.array_equal(native.trace["u"], exchanged.trace["controller.u"][1:n + 1])
+    assert native.metrics["energy"] == exchanged.metrics["energy"]
+    paper = export_ssp(scenario("switching"), tmp_path / "p.ssp", fmus)
+    after, during = (run_ssp(paper, exchange_in_initialization=x).trace["bench.y"] for x in (False, True))
+    assert after[0] == during[0] and np.max(np.abs(after - during)) > 1e-6
+
+
+def test_the_nanosecond_grid_is_libcosims_time_arithmetic(fmus, tmp_path):
+    """Communication points k*h_ns/1e9 and step sizes t_{k+1} - t_k: the trace's times are those
+    points, and the run differs from the one on t_k = k*h only in the last bits."""
+    path = export_ssp(scenario("nominal-switching", duration=0.2), tmp_path / "g.ssp", fmus)
+    grid, plain = run_ssp(path, nanosecond_grid=True), run_ssp(path)
+    k = np.arange(1001)
+    assert np.array_equal(grid.trace["time"], k * 200_000 / 1e9)
+    assert grid.metrics["nanosecond_grid"] is True
+    assert not np.array_equal(grid.trace["bench.y"], plain.trace["bench.y"])
+    assert np.max(np.abs(grid.trace["bench.y"] - plain.trace["bench.y"])) < 1e-12
+
+
+def _libcosimpy_y(path: Path, duration: float) -> np.ndarray:
+    """``bench.y`` at every communication point of libcosimpy's run of the archive ``path``."""
+    folder = path.with_suffix("")
+    zipfile.ZipFile(path).extractall(folder)
+    proc = subprocess.run([sys.executable, str(SCRIPTS / "run_ssp_libcosimpy.py"), str(folder), repr(duration),
                            repr(H)], capture_output=True, text=True, timeout=300, check=False)
     assert proc.returncode == 0, proc.stderr[-2000:]
-    y = np.array(json.loads(proc.stdout.splitlines()[-1])["y"])
-    ours = run_ssp(path, order="jacobi").trace["bench.y"]
-    assert y.shape == ours.shape
-    assert np.max(np.abs(y - ours)) < 1e-9
+    return np.array(json.loads(proc.stdout.splitlines()[-1])["y"])
 
 
-def test_fmpy_simulate_ssp_runs_it(fmus, tmp_path):
+@pytest.mark.slow
+def test_libcosimpy_runs_the_paper_ssp_as_this_master_does(fmus, system_deps, tmp_path):
+    """libcosim's fixed-step algorithm steps every FMU on the outputs of the step before (this
+    master's Jacobi with the bench first), sets the connected inputs in initialisation mode
+    (``exchange_in_initialization``) and steps on whole nanoseconds (``nanosecond_grid``). The
+    paper's switching run, 5 s: the same ``y`` to 1e-9 m; without either option it is not."""
+    s = scenario("switching", duration=5.0)
+    assert s.bench["tau_valve"] > 0.0
+    path = export_ssp(s, tmp_path / "lc.ssp", fmus, component_order=LIBCOSIM_ORDER)
+    y = _libcosimpy_y(path, 5.0)
+
+    def ours(exchange: bool, grid: bool) -> np.ndarray:
+        return run_ssp(path, order="jacobi", exchange_in_initialization=exchange, nanosecond_grid=grid).trace["bench.y"]
+
+    same = ours(True, True)
+    assert y.shape == same.shape
+    assert np.max(np.abs(y - same)) < 1e-9
+    assert np.max(np.abs(same)) > 1e-2  # the carriage followed the reference
+    assert np.max(np.abs(y - ours(False, True))) > 1e-6  # the valve starts closed
+    assert np.max(np.abs(y - ours(True, False))) > 1e-9  # last bits of time, grown by the switching law
+
+
+@pytest.mark.slow
+def test_libcosimpy_applies_the_law_type_of_an_integer_enumerations_export(fmus, system_deps, tmp_path):
+    """libcosim drops Enumeration variables and their bindings: the twisting law's archive runs
+    the FMU's default law (switching) there. With the enumerations declared Integers it runs the
+    twisting law, as this master does; this master runs both archives alike, bit for bit."""
+    from fmpy.validation import validate_fmu
+
+    s = scenario("twisting", duration=0.5)
+    plain, integer = (export_ssp(s, tmp_path / f"{name}.ssp", fmus, component_order=LIBCOSIM_ORDER,
+                                 integer_enumerations=name == "integer") for name in ("plain", "integer"))
+    ours = run_ssp(integer, order="jacobi", exchange_in_initialization=True, nanosecond_grid=True).trace["bench.y"]
+    assert np.array_equal(ours, run_ssp(plain, order="jacobi", exchange_in_initialization=True,
+                                        nanosecond_grid=True).trace["bench.y"])
+    assert np.max(np.abs(_libcosimpy_y(integer, 0.5) - ours)) < 1e-9
+    assert np.max(np.abs(_libcosimpy_y(plain, 0.5) - ours)) > 1e-6
+    with zipfile.ZipFile(integer) as zf:
+        (tmp_path / "controller.fmu").write_bytes(zf.read("resources/SlidingModeController.fmu"))
+    assert validate_fmu(str(tmp_path / "controller.fmu")) == []
+    variables = ssp._variables(tmp_path / "controller.fmu")
+    assert (variables["type"].type, variables["type"].min, variables["type"].max, variables["type"].start) == \
+        ("Integer", "0", "3", "2")
+
+
+@pytest.mark.parametrize("integer_enumerations", [False, True], ids=["enumerations", "integers"])
+def test_fmpy_simulate_ssp_runs_it(fmus, tmp_path, integer_enumerations):
     """FMPy's loop is libcosim's, with every connector starting at 0: the bench gets 0 V in the first
     step and, in the second, the controller's command for inputs all 0 (p = 0 Pa): it starts two
-    steps late; the trajectories stay within 0.5 mm over 0.2 s."""
+    steps late; the trajectories stay within 0.5 mm over 0.2 s. No option of this master gives
+    FMPy's start (its outputs are not read before the first step), so the band stays."""
     from fmpy.ssp.simulation import simulate_ssp
     from fmpy.ssp.ssd import Parameter, ParameterSet, read_ssd
 
     path = export_ssp(scenario("nominal-switching", duration=0.2), tmp_path / "f.ssp", fmus,
-                      component_order=LIBCOSIM_ORDER)
+                      component_order=LIBCOSIM_ORDER, integer_enumerations=integer_enumerations)
     bindings = ParameterSet(name="bindings")
     for comp in read_ssd(str(path)).system.elements:  # FMPy applies only a ParameterSet it is given
         for b in comp.parameterBindings:
@@ -298,17 +380,23 @@ def test_fmpy_simulate_ssp_runs_it(fmus, tmp_path):
     assert 1e-4 < np.max(np.abs(ours)) < 2e-2  # the carriage moved
 
 
-def test_fmu_compliance_checker(fmus, tmp_path):
+@pytest.mark.parametrize(("name", "interface"), [
+    ("ElectropneumaticBench", "cs"), ("ElectropneumaticBench", "me"), ("LoadForcePID", "cs"),
+    ("PaperReference", "cs"), ("SlidingModeController", "cs"),
+])
+def test_fmu_compliance_checker(fmus, tmp_path, name, interface):
+    """The FMU Compliance Checker (fmi-library 2.0.3) on every FMU, co-simulation, and the bench's
+    model exchange (its explicit Euler at the macro step): 0 warnings and 0 errors found, none logged."""
     checker = os.environ.get("FMU_COMPLIANCE_CHECKER") or shutil.which("fmuCheck.linux64")
     if not checker:
         pytest.skip("FMUComplianceChecker is not installed (fmuCheck.linux64 on PATH or $FMU_COMPLIANCE_CHECKER); "
                     "it builds from modelica-tools/FMUComplianceChecker and fmi-library 2.0.3")
-    for name in ("PaperReference", "SlidingModeController"):
-        (tmp_path / name).mkdir()  # where the checker unzips the FMU
-        proc = subprocess.run([checker, "-h", "2e-4", "-s", "0.2", "-l", "3", "-o", str(tmp_path / f"{name}.csv"),
-                               "-z", str(tmp_path / name), str(fmus[name])],
-                              capture_output=True, text=True, timeout=120, check=False)
-        report = proc.stdout + proc.stderr
-        assert proc.returncode == 0, report[-2000:]
-        assert "0 warning(s) and error(s)" in report, report[-2000:]  # what the FMU logged
-        assert "\t0 Warning(s)\n\t0 Error(s)" in report, report[-2000:]  # what the checker found
+    unzipped = tmp_path / "fmu"
+    unzipped.mkdir()  # where the checker unzips the FMU
+    proc = subprocess.run([checker, "-k", interface, "-h", "2e-4", "-s", "0.2", "-l", "3",
+                           "-o", str(tmp_path / "out.csv"), "-z", str(unzipped), str(fmus[name])],
+                          capture_output=True, text=True, timeout=120, check=False)
+    report = proc.stdout + proc.stderr
+    assert proc.returncode == 0, report[-2000:]
+    assert "0 warning(s) and error(s)" in report, report[-2000:]  # what the FMU logged
+    assert "\t0 Warning(s)\n\t0 Error(s)" in report, report[-2000:]  # what the checker found

@@ -338,11 +338,14 @@ def _copy_fmus(paths: dict[str, Path], out: Path) -> dict[str, Path]:
 def cmd_build(args: argparse.Namespace) -> int:
     out = Path(args.out) if args.out else None
     if out is not None:  # checked before the build, which takes half a minute the first time
+        from .execution.run import NotAFolderError, OutputError, check_output_folder
+
         try:
-            out.mkdir(parents=True, exist_ok=True)
-        except OSError as exc:
-            raise CliError(f"cosim build-fmu: --out {out}: cannot make the folder: {exc.strerror}",
-                           EXIT_RUN_FAILED) from None
+            check_output_folder(out)
+        except NotAFolderError as exc:
+            raise CliError(f"cosim build-fmu: --out {exc}") from None
+        except OutputError as exc:
+            raise CliError(f"cosim build-fmu: --out {exc}", EXIT_RUN_FAILED) from None
     paths = _build_fmus(force=args.force)
     if out is not None:
         paths = _copy_fmus(paths, out)

@@ -176,6 +176,10 @@ class OutputError(Exception):
     """An output folder a run cannot write into, or one another run is using; ``str()`` is one line."""
 
 
+class NotAFolderError(OutputError):
+    """An output folder that is a file, or is under one: a mistake in the command, not the disk's."""
+
+
 #: The lock file of an output folder (``flock``: the kernel releases it when its process ends, however).
 LOCK_NAME = ".cosim.lock"
 #: Disk space a run keeps from its start for ``metrics.json``, so that a full disk still lets it say why.
@@ -187,12 +191,13 @@ HOLD_ENV = "COSIM_TEST_HOLD"
 
 def check_output_folder(out: Path) -> None:
     """Make ``out`` if missing and check that a run can write into it; else raise
-    :class:`OutputError` in one line (a file there or above it, a read-only disk, no permission)."""
+    :class:`OutputError` in one line (a file there or above it: :class:`NotAFolderError`; a read-only
+    disk, no permission)."""
     for folder in (out, *out.parents):
         if os.path.lexists(folder):
             if not folder.is_dir():
                 what = "" if folder == out else f"{folder} "
-                raise OutputError(f"{out}: {what}is a file, not a folder")
+                raise NotAFolderError(f"{out}: {what}is a file, not a folder")
             break
     try:
         out.mkdir(parents=True, exist_ok=True)

@@ -159,10 +159,15 @@ def test_validate_checks_a_calibration_as_a_calibration(tmp_path, capsys):
 def test_build_fmu_out_naming_a_file_fails_before_building(tmp_path, capsys):
     taken = tmp_path / "file"
     taken.write_text("")
-    assert cli.main(["build-fmu", "--out", str(taken / "sub")]) == cli.EXIT_RUN_FAILED
+    proc = subprocess.run([sys.executable, "-m", "cosim", "build-fmu", "--out", str(taken)],
+                          capture_output=True, text=True, timeout=120)
+    assert (proc.returncode, proc.stdout) == (cli.EXIT_BAD_INPUT, "")
+    assert proc.stderr.splitlines() == [f"cosim build-fmu: --out {taken}: is a file, not a folder"]
+    assert cli.main(["build-fmu", "--out", str(taken / "sub")]) == cli.EXIT_BAD_INPUT
     out, err = capsys.readouterr()
     assert out == ""
-    assert err.strip() == f"cosim build-fmu: --out {taken / 'sub'}: cannot make the folder: Not a directory"
+    assert err.splitlines() == [f"cosim build-fmu: --out {taken / 'sub'}: {taken} is a file, not a folder"]
+    assert taken.read_text() == ""
 
 
 @pytest.mark.fmu

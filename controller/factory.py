@@ -40,6 +40,7 @@ from __future__ import annotations
 import importlib
 import inspect
 import math
+import traceback
 from collections.abc import Mapping
 from typing import Any
 
@@ -151,23 +152,33 @@ def make_sensing(sensing: Mapping[str, Any] | None, Ts: float, seed: int) -> Sen
     )
 
 
+def _import_failure(exc: Exception) -> str:
+    """``ExcType: message`` of a module that failed to import, with the file and line where it
+    failed when that is in the module or one it imports (not in the import machinery)."""
+    if isinstance(exc, SyntaxError) and exc.filename:
+        return f"{type(exc).__name__}: {exc.msg}, at {exc.filename}:{exc.lineno}"
+    machinery = {__file__, importlib.__file__}
+    frames = [f for f in traceback.extract_tb(exc.__traceback__)
+              if f.filename not in machinery and not f.filename.startswith("<frozen")]
+    at = f", at {frames[-1].filename}:{frames[-1].lineno}" if frames else ""
+    return f"{type(exc).__name__}: {exc}{at}"
+
+
 def load_user_class(spec: str) -> type[Controller]:
-    """The class named ``"package.module:ClassName"``; it must subclass :class:`Controller`."""
+    """The class named ``"package.module:ClassName"``; it must subclass :class:`Controller`.
+    Raises :class:`ValueError` saying what is wrong (the scenario's validation prefixes its line)."""
     module_name, sep, class_name = spec.partition(":")
     if not sep or not module_name or not class_name:
-        raise ValueError(
-            f"controller.type {spec!r} is neither one of {', '.join(BUILTIN_TYPES)} "
-            "nor of the form 'package.module:ClassName'"
-        )
+        raise ValueError(f"must be one of {', '.join(BUILTIN_TYPES)} or of the form 'package.module:ClassName'")
     try:
         module = importlib.import_module(module_name)
-    except ImportError as exc:
-        raise ValueError(f"controller.type {spec!r}: cannot import module {module_name!r} ({exc})") from exc
+    except Exception as exc:  # whatever the module's own code raised while it ran
+        raise ValueError(f"cannot import module {module_name!r}: {_import_failure(exc)}") from exc
     cls = getattr(module, class_name, None)
     if cls is None:
-        raise ValueError(f"controller.type {spec!r}: module {module_name!r} has no {class_name!r}")
+        raise ValueError(f"module {module_name!r} has no {class_name!r}")
     if not (isinstance(cls, type) and issubclass(cls, Controller)):
-        raise ValueError(f"controller.type {spec!r} is not a subclass of controller.base.Controller")
+        raise ValueError(f"{spec!r} is not a subclass of controller.base.Controller")
     return cls
 
 
@@ -201,7 +212,10 @@ def make_controller(
         if not isinstance(raw_params, Mapping):
             raise ValueError(f"controller.params must be a mapping, got {raw_params!r}")
         params = dict(raw_params)
-        cls = load_user_class(kind)
+        try:
+            cls = load_user_class(kind)
+        except ValueError as exc:
+            raise ValueError(f"controller.type {kind!r}: {exc}") from exc
         chain = make_sensing(sensing, Ts, seed)
         if "sensing" in inspect.signature(cls).parameters:
             if "sensing" in params:

@@ -303,6 +303,10 @@ class ControllerConfig(_Strict):
     def _known_type(cls, value: str) -> str:
         if value not in PAPER_LAWS and ":" not in value:
             raise ValueError(f"must be {', '.join(PAPER_LAWS)} or 'package.module:ClassName' (got {value!r})")
+        if value not in PAPER_LAWS:  # imported now, so that a failure names this key's line
+            from controller.factory import load_user_class
+
+            load_user_class(value)
         return value
 
     @model_validator(mode="after")

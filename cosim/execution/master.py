@@ -32,6 +32,8 @@ SIGINT and SIGTERM stop the run at the next step (:class:`Interrupted`).
 from __future__ import annotations
 
 import contextlib
+import numbers
+import reprlib
 import signal
 import threading
 import warnings
@@ -59,6 +61,32 @@ class Observer(Protocol):
 
 class Interrupted(RuntimeError):
     """The run was stopped by the user (Ctrl-C or SIGTERM) at a macro step."""
+
+
+class ControllerError(RuntimeError):
+    """The controller's ``reset`` or ``step`` raised, or ``step`` returned something other than a
+    :class:`ControlOutput` of numbers. ``str()`` names the controller's class as a scenario's
+    ``controller.type`` does and the time; ``steps_done`` counts the steps before it."""
+
+
+def controller_error(controller: Controller, t: float | None, k: int, why: str) -> ControllerError:
+    """``controller package.module:Class at t = ... s: why``; ``t = None``: in ``reset()``."""
+    cls = type(controller)
+    when = "in reset()" if t is None else f"at t = {t:.9g} s"
+    exc = ControllerError(f"controller {cls.__module__}:{cls.__qualname__} {when}: {why}")
+    exc.steps_done = k  # type: ignore[attr-defined]
+    return exc
+
+
+def bad_output(out: object) -> str | None:
+    """Why ``out``, returned by a controller's ``step``, is not a :class:`ControlOutput` of
+    numbers (``TypeError: ...``), or ``None`` if it is one."""
+    if not isinstance(out, ControlOutput):
+        return f"TypeError: step() returned {type(out).__name__}, not ControlOutput"
+    for name, value in zip(ControlOutput._fields, out):
+        if isinstance(value, bool) or not isinstance(value, numbers.Real):
+            return f"TypeError: step() returned {name} = {reprlib.repr(value)}, not a number"
+    return None
 
 
 class StopSignals:
@@ -262,7 +290,10 @@ class Master:
             ctrl = _ControllerBlock(controller, measured, as_chunks(reference), outputs)
             if ctrl.reference(n_steps - 1, n_steps).shape[-1] != 1:
                 raise ValueError("the reference is shorter than the run")
-            controller.reset()
+            try:
+                controller.reset()
+            except Exception as exc:
+                raise controller_error(controller, None, 0, f"{type(exc).__name__}: {exc}") from exc
 
         own = contextlib.ExitStack()  # the run's own signal handling, unless the caller's covers it
         if stop is None:
@@ -436,7 +467,12 @@ class Master:
                     for i, values in src_rows:
                         bus[i] = values[k - k0]
                     if ctrl is not None:
-                        out = control_step(t, Measurement._make(measure(bus)), Reference._make(ref_rows[k - k0]))
+                        try:
+                            out = control_step(t, Measurement._make(measure(bus)), Reference._make(ref_rows[k - k0]))
+                        except Exception as exc:  # a user controller's error: the steps before it are kept
+                            raise controller_error(ctrl.controller, t, k, f"{type(exc).__name__}: {exc}") from exc
+                        if (why := bad_output(out)) is not None:
+                            raise controller_error(ctrl.controller, t, k, why)
                         bus[c0:c1] = out
                     else:
                         out = nan_output
@@ -558,7 +594,15 @@ class Master:
 
         def hand_over(n_rows: int) -> None:
             if n_rows:
-                kernel.rows[:n_rows, c0:c1] = controls[:n_rows]
+                try:
+                    kernel.rows[:n_rows, c0:c1] = controls[:n_rows]
+                except (TypeError, ValueError):  # a field that is not a number: keep the rows before it
+                    found = next(((j, why) for j, out in enumerate(controls) if (why := bad_output(out))), None)
+                    if found is None:
+                        raise
+                    j, why = found
+                    hand_over(j)
+                    raise controller_error(ctrl.controller, t0 + (k0 + j) * h, k0 + j, why) from None
             for obs in observers:
                 obs.observe_rows(kernel.rows[:n_rows], kernel.n_bus)
             controls.clear()
@@ -574,9 +618,14 @@ class Master:
                 t = times(k)[0] if grid else t0 + k * h
                 try:
                     out = control_step(t, make_measurement(measure(bus)), make_reference(ref_rows[k - k0]))
-                except Exception:  # a user controller's error: the steps before it are kept
+                except Exception as exc:  # a user controller's error: the steps before it are kept
                     hand_over(k - k0)
-                    raise
+                    raise controller_error(ctrl.controller, t, k, f"{type(exc).__name__}: {exc}") from exc
+                # the command is checked here, the other fields when the chunk's rows are written
+                fast = type(out) is ControlOutput and type(out[0]) is float
+                if not fast and (why := bad_output(out)) is not None:
+                    hand_over(k - k0)
+                    raise controller_error(ctrl.controller, t, k, why)
                 bus[c0] = out[0]
                 controls.append(out)
                 status = call(context, k - k0)

@@ -42,7 +42,7 @@ from controller.base import Controller, ControlOutput
 
 from ..scenario import Scenario, ScenarioError
 from . import reference as refs
-from .master import Interrupted, Master, StopSignals
+from .master import ControllerError, Interrupted, Master, StopSignals
 from .recorder import PAPER_PHASES, MetricSums, Recorder, TraceError
 from .slaves import DirectFMUSlave, FMUSlave, Slave, SlaveError
 
@@ -398,9 +398,9 @@ def _run(scenario: Scenario, out: Path | None, stop: StopSignals, *, slaves, con
         status, error = "interrupted", str(exc)
     except TraceError:
         pass  # said below, by close()
-    except SlaveError as exc:
+    except (SlaveError, ControllerError) as exc:
         status, error = "failed", str(exc)
-    except Exception as exc:  # a user controller's bug: keep what was computed, say why
+    except Exception as exc:  # a bug: keep what was computed, say why
         status, error = "failed", f"{type(exc).__name__}: {exc}"
     _hold("trace", stop)
     steps = trace_rows = None

@@ -71,7 +71,7 @@ def test_extends_1500_deep_is_refused_in_one_line(tmp_path, capsys):
         ("bench:\n  y_start: -0.1\n", "4: bench.y_start: must be inside the end stops, |y_start| < y_stop = "
                                       "0.072 m (got -0.1)"),
         ("bench:\n  Fc: 10\n", "4: bench.Fc: unknown bench parameter; did you mean 'F_c'?"),
-        ("controller:\n  type: mypkg.mod:MyCtrl\n  k1: 3000\n",
+        ("controller:\n  type: controller.pid:PositionPID\n  k1: 3000\n",
          "5: controller.k1: applies to the paper laws only; a user class takes its parameters under "
          "controller.params"),
     ],
@@ -80,6 +80,26 @@ def test_bad_values_exit_2_with_the_line(tmp_path, capsys, body, line):
     path = tmp_path / "bad.yaml"
     path.write_text(f"name: bad\nextends: {SWITCHING}\n{body}")
     assert refused(["run", str(path)], capsys) == [f"cosim: {path}:{line}"]
+
+
+def test_a_controller_that_does_not_import_names_the_line_of_controller_type(tmp_path, capsys, monkeypatch):
+    monkeypatch.syspath_prepend(str(tmp_path))
+    (tmp_path / "cosim_test_broken_law.py").write_text("import math\nimport no_such_dependency_xyz\n")
+    (tmp_path / "cosim_test_raising_law.py").write_text("raise RuntimeError('no licence file')\n")
+    base = tmp_path / "base.yaml"
+    base.write_text(f"name: base\nextends: {SWITCHING}\ncontroller:\n  type: cosim_test_broken_law:Law\n")
+    child = tmp_path / "child.yaml"
+    child.write_text("name: child\nextends: base.yaml\nduration: 1.0\n")
+    broken = (f"cosim: {base}:4: controller.type: cannot import module 'cosim_test_broken_law': ModuleNotFoundError: "
+              f"No module named 'no_such_dependency_xyz', at {tmp_path / 'cosim_test_broken_law.py'}:2 "
+              "(got 'cosim_test_broken_law:Law')")
+    assert refused(["run", str(child)], capsys) == [broken]  # the line is the base file's, which names it
+    assert refused(["validate", str(child)], capsys) == [broken]
+    path = tmp_path / "raising.yaml"
+    path.write_text(f"name: raising\nextends: {SWITCHING}\n\ncontroller: {{type: 'cosim_test_raising_law:Law'}}\n")
+    assert refused(["run", str(path)], capsys) == [
+        f"cosim: {path}:4: controller.type: cannot import module 'cosim_test_raising_law': RuntimeError: no licence "
+        f"file, at {tmp_path / 'cosim_test_raising_law.py'}:1 (got 'cosim_test_raising_law:Law')"]
 
 
 def test_three_mistakes_give_three_lines(tmp_path, capsys):

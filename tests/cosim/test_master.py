@@ -122,7 +122,8 @@ def test_a_controller_that_raises_fails_the_run_and_keeps_the_trace(tmp_path):
     scen = small_scenario()
     result = run_scenario(scen, tmp_path, slaves=(mock_bench(), CountingPID()), controller=RaisingController(scen.step))
     assert result.status == "failed"
-    assert result.error == "ZeroDivisionError: division by zero in the user's law"
+    assert result.error == ("controller tests.cosim.test_master:RaisingController at t = 0.2 s: "
+                            "ZeroDivisionError: division by zero in the user's law")
     metrics = json.loads((tmp_path / "metrics.json").read_text())
     assert metrics["status"] == "failed" and metrics["steps"] == 200
     assert len((tmp_path / "trace.csv").read_text().splitlines()) - 1 == 200

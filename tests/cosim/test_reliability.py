@@ -517,6 +517,84 @@ def test_cosim_run_of_a_controller_returning_1e300_fails_in_one_line(tmp_path):
 
 
 # ------------------------------------------------------------------------------------------
+# A user controller that raises or returns the wrong thing
+# ------------------------------------------------------------------------------------------
+
+
+class Faulty(Controller):
+    """A user controller that commands 0 V and, at step ``at``, raises or returns something other
+    than a ControlOutput of numbers (``how``). It takes the scenario's sensing chain and ignores it."""
+
+    def __init__(self, Ts: float, at: int = 0, how: str = "raise", sensing=None) -> None:
+        self.Ts, self.at, self.how, self.k = Ts, at, how, 0
+
+    def reset(self) -> None:
+        if self.how == "reset":
+            raise OSError("calibration table missing")
+        self.k = 0
+
+    def step(self, t, measured, reference):
+        k, self.k = self.k, self.k + 1
+        if k < self.at:
+            return ControlOutput(0.0)
+        return {"raise": lambda: ControlOutput(1.0 / 0.0), "float": lambda: 0.0,
+                "u": lambda: ControlOutput("0.5"), "sigma": lambda: ControlOutput(0.0, sigma=[1.0])}[self.how]()
+
+
+FAULTS = {
+    "raise": "ZeroDivisionError: float division by zero",
+    "float": "TypeError: step() returned float, not ControlOutput",
+    "u": "TypeError: step() returned u = '0.5', not a number",
+    "sigma": "TypeError: step() returned sigma = [1.0], not a number",
+}
+
+
+@pytest.mark.parametrize("how", FAULTS)
+def test_a_controller_failing_names_itself_and_the_time_and_keeps_the_steps_before(tmp_path, how):
+    """The Python master (mock slaves); the C kernel's path is the subprocess test below."""
+    scen = sc.from_data({"name": "faulty", "duration": 0.05, "step": 1e-3, "output": {"plots": False}})
+    out = tmp_path / "run"
+    result = run_scenario(scen, out, slaves=(mock_bench(), CountingPID()), controller=Faulty(1e-3, 17, how))
+    assert result.error == f"controller tests.cosim.test_reliability:Faulty at t = 0.017 s: {FAULTS[how]}"
+    metrics = assert_consistent(out, "failed")
+    assert metrics["error"] == result.error and metrics["steps"] == 17
+
+
+def test_a_controller_whose_reset_raises_fails_the_run_before_any_step(tmp_path):
+    scen = sc.from_data({"name": "faulty", "duration": 0.05, "step": 1e-3, "output": {"plots": False}})
+    result = run_scenario(scen, tmp_path, slaves=(mock_bench(), CountingPID()), controller=Faulty(1e-3, 0, "reset"))
+    assert result.error == ("controller tests.cosim.test_reliability:Faulty in reset(): "
+                            "OSError: calibration table missing")
+    assert assert_consistent(tmp_path, "failed")["steps"] == 0
+
+
+@pytest.mark.fmu
+@pytest.mark.parametrize("how", FAULTS)
+def test_a_controller_failing_midway_on_the_c_kernel_keeps_whole_rows_up_to_it(tmp_path, how):
+    # step 10617 is inside the second chunk of rows (10 000 steps each) of a run of 11 000; a field
+    # other than u is checked when the chunk's rows are written, the failure still named at its step
+    scen = sc.load(scenario_file(tmp_path, duration="2.2"))
+    out = tmp_path / "run"
+    result = run_scenario(scen, out, controller=Faulty(scen.step, 10617, how))
+    assert result.error == f"controller tests.cosim.test_reliability:Faulty at t = 2.1234 s: {FAULTS[how]}"
+    metrics = assert_consistent(out, "failed")
+    assert metrics["error"] == result.error and metrics["steps"] == 10617
+
+
+@pytest.mark.fmu
+def test_cosim_run_of_a_controller_that_raises_says_which_and_when_and_exits_1(tmp_path):
+    path = scenario_file(tmp_path, duration="0.1",
+                         controller="{type: tests.cosim.test_reliability:Faulty, params: {at: 123}}")
+    out = tmp_path / "run"
+    proc = subprocess.run([sys.executable, "-m", "cosim", "run", str(path), "--out", str(out)],
+                          capture_output=True, text=True, cwd=ROOT, timeout=300)
+    error = f"controller tests.cosim.test_reliability:Faulty at t = 0.0246 s: {FAULTS['raise']}"
+    assert (proc.returncode, cosim_lines_text(proc.stderr)) == (1, [f"cosim: quick: failed: {error}"])
+    metrics = assert_consistent(out, "failed")
+    assert metrics["error"] == error and metrics["steps"] == 123
+
+
+# ------------------------------------------------------------------------------------------
 # The trace's format; the table's traces
 # ------------------------------------------------------------------------------------------
 

@@ -139,7 +139,8 @@ def test_a_python_controller_failing_midway_keeps_every_step_before(at, how):
     if how == "nan":
         assert result.error.startswith(f"bench: fmi2SetReal failed at t = {at * 2e-4:.9g} s"), result.error
     else:
-        assert result.error == f"ArithmeticError: broken at step {at}"
+        assert result.error == (f"controller tests.cosim.test_run_fmu:FailingController at t = {at * 2e-4:.9g} s: "
+                                f"ArithmeticError: broken at step {at}")
     assert result.metrics["steps"] == at and result.trace["time"].size == at
 
 

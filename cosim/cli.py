@@ -12,6 +12,8 @@ import time
 from collections.abc import Iterator, Sequence
 from pathlib import Path
 
+from .execution import stop_signals  # the package alone, which loads nothing heavy
+
 
 def _stopped_while_starting(signum, _frame) -> None:
     # Ctrl-C or SIGTERM while the modules load: nothing is written yet; one line, no traceback.
@@ -21,7 +23,7 @@ def _stopped_while_starting(signum, _frame) -> None:
 
 _STARTING = {}
 if threading.current_thread() is threading.main_thread():
-    _STARTING = {s: signal.signal(s, _stopped_while_starting) for s in (signal.SIGINT, signal.SIGTERM)}
+    _STARTING = {s: signal.signal(s, _stopped_while_starting) for s in stop_signals()}
 if os.environ.get("COSIM_TEST_HOLD") == "import":  # test hook, see cosim.execution.run.HOLD_ENV
     print("cosim: test hold at import", file=sys.stderr, flush=True)
     time.sleep(60)
@@ -109,7 +111,7 @@ def _signals_alike() -> Iterator[None]:
     if threading.current_thread() is not threading.main_thread():
         yield
         return
-    previous = {s: signal.signal(s, _raise_stopped) for s in (signal.SIGINT, signal.SIGTERM)}
+    previous = {s: signal.signal(s, _raise_stopped) for s in stop_signals()}
     try:
         yield
     finally:

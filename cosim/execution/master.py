@@ -46,6 +46,7 @@ import numpy as np
 
 from controller.base import Controller, ControlOutput, Measurement, Reference
 
+from . import stop_signals
 from .recorder import CHUNK
 from .reference import Chunks, as_chunks
 from .slaves import DOMAIN_PREFIX, FMI2_ERROR, Slave, SlaveError
@@ -116,7 +117,7 @@ class StopSignals:
 
     def __enter__(self) -> StopSignals:
         if threading.current_thread() is threading.main_thread():
-            for sig in (signal.SIGINT, signal.SIGTERM):
+            for sig in stop_signals():
                 self._previous[sig] = signal.signal(sig, self._note)
         return self
 

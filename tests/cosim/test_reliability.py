@@ -51,16 +51,23 @@ def scenario_file(folder: Path, name: str = "quick", **keys: str) -> Path:
     return path
 
 
-def start(args: list[str], tmp_path: Path, hold: str | None = None) -> tuple[subprocess.Popen, Path]:
+def ignore_sigint() -> None:
+    """As a non-interactive shell starts a job with ``&``: SIGINT ignored, inherited by the child."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def start(args: list[str], tmp_path: Path, hold: str | None = None,
+          sigint_ignored: bool = False) -> tuple[subprocess.Popen, Path]:
     """``python -m cosim args`` in the background, stderr into a file (returned) and stdout into
-    the same name with ``.out``."""
+    the same name with ``.out``; ``sigint_ignored``: started with SIGINT ignored."""
     err = tmp_path / f"stderr-{time.monotonic_ns()}.txt"
     env = {**os.environ}
     env.pop("COSIM_TEST_HOLD", None)
     if hold:
         env["COSIM_TEST_HOLD"] = hold
     with err.open("w") as f, err.with_suffix(".out").open("w") as o:
-        proc = subprocess.Popen([sys.executable, "-m", "cosim", *args], stdout=o, stderr=f, env=env, cwd=ROOT)
+        proc = subprocess.Popen([sys.executable, "-m", "cosim", *args], stdout=o, stderr=f, env=env, cwd=ROOT,
+                                preexec_fn=ignore_sigint if sigint_ignored else None)
     return proc, err
 
 
@@ -173,6 +180,51 @@ def test_a_signal_at_any_moment_leaves_whole_rows_and_says_what_happened(tmp_pat
         assert "after 5000 of 5000 steps" not in stdout + metrics["error"]
         assert f"interrupted while {stopped_while}" in stdout
     assert not list(out.glob("*.png")) or point == "figures"
+
+
+def still_running_after_sigint(proc: subprocess.Popen) -> bool:
+    proc.send_signal(signal.SIGINT)
+    time.sleep(1.0)  # time enough for a handler to stop it
+    return proc.poll() is None
+
+
+def test_a_process_started_with_sigint_ignored_keeps_ignoring_it_while_starting(tmp_path):
+    out = tmp_path / "run"
+    proc, err = start(["run", "--out", str(out)], tmp_path, hold="import", sigint_ignored=True)
+    wait_until(lambda: "test hold at import" in err.read_text())
+    assert still_running_after_sigint(proc)
+    proc.send_signal(signal.SIGTERM)  # SIGTERM, not ignored, still stops it
+    assert proc.wait(timeout=60) == 128 + signal.SIGTERM
+    assert cosim_lines(err) == ["cosim: test hold at import", "cosim: interrupted by SIGTERM while starting"]
+
+
+@pytest.mark.fmu
+def test_a_run_started_with_sigint_ignored_keeps_ignoring_it_while_it_runs(tmp_path):
+    out = tmp_path / "run"
+    path = scenario_file(tmp_path, duration="0.2")
+    proc, err = start(["run", str(path), "--out", str(out)], tmp_path, hold="setup", sigint_ignored=True)
+    wait_until(lambda: "test hold at setup" in err.read_text())
+    assert still_running_after_sigint(proc)
+    proc.send_signal(signal.SIGTERM)
+    assert proc.wait(timeout=120) == 128 + signal.SIGTERM
+    # the run notes the first signal it handles: SIGTERM, the SIGINT never reached it
+    assert assert_consistent(out, "interrupted")["error"] == "interrupted by SIGTERM before the first step"
+
+
+def test_the_cli_and_the_run_leave_an_ignored_sigint_ignored():
+    from cosim.execution.master import StopSignals
+
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        with cli._signals_alike():
+            assert signal.getsignal(signal.SIGINT) is signal.SIG_IGN
+            assert signal.getsignal(signal.SIGTERM) is cli._raise_stopped
+            with StopSignals() as stop:
+                assert signal.getsignal(signal.SIGINT) is signal.SIG_IGN
+                assert signal.getsignal(signal.SIGTERM) == stop._note
+        assert signal.getsignal(signal.SIGINT) is signal.SIG_IGN
+    finally:
+        signal.signal(signal.SIGINT, previous)
 
 
 # ------------------------------------------------------------------------------------------

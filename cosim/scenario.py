@@ -6,7 +6,7 @@ A scenario describes one run (docs/model.md §5 and §7). Its top-level keys are
 physically impossible values are refused before anything runs, by :class:`ScenarioError`, which
 lists every problem (up to 20), one a line, each naming the file, the line and the key path::
 
-    scenarios/paper/bad.yaml:12: bench.M: must be > 0 (got -3.4)
+    scenarios/paper/bad.yaml:12: bench.M: must be > 0 kg (got -3.4)
     scenarios/paper/bad.yaml:14: bench.Fc: unknown bench parameter; did you mean 'F_c'?
 
 ``extends: base.yaml`` merges the file over its base: mappings merge key by key, everything else
@@ -33,6 +33,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 
 from fmu_plant import bench_model, pid_model
 from fmu_plant import physics as ph
+from fmu_plant.model import Variable
 
 SCENARIO_ROOT = Path(__file__).resolve().parent.parent / "scenarios"
 DEFAULT_SCENARIO = SCENARIO_ROOT / "paper" / "switching.yaml"
@@ -122,6 +123,7 @@ class ReferenceConfig(_Strict):
 
 
 PID_PARAMETER_NAMES = tuple(v.name for v in pid_model.PID_PARAMETERS)
+PID_ROWS = {v.name: v for v in pid_model.PID_PARAMETERS}
 
 
 class LoadConfig(_Strict):
@@ -146,7 +148,7 @@ class LoadConfig(_Strict):
         problems = []
         for key, val in value.items():
             problem = (_unknown_name(key, PID_PARAMETER_NAMES, "LoadForcePID parameter")
-                       or _number_problem(val, positive=key in ("T_f", "u_max", "h_max")))
+                       or _row_problem(PID_ROWS[key], val))
             if problem:
                 problems.append(((key,), problem))
             else:
@@ -158,16 +160,10 @@ class LoadConfig(_Strict):
 
 BENCH_PARAMETERS = tuple(v for v in bench_model.variables() if v.causality == "parameter")
 BENCH_PARAMETER_NAMES = tuple(v.name for v in BENCH_PARAMETERS)
+BENCH_ROWS = {v.name: v for v in BENCH_PARAMETERS}
 
-#: The ranges a bench parameter must be in (docs/model.md §2.2); a parameter named in none is any
-#: finite number. Physical constants and sizes are positive, friction, damping and lags may be 0.
-_POSITIVE = {"M", "V0", "S", "k", "r", "T", "C_max", "u_max", "v_s", "y_stop", "k_stop", "h_max"}
-_NON_NEGATIVE = {"b_v", "C_leak", "phi_scale", "psi_scale", "F_c", "tau_valve", "u_db", "c_stop",
-                 "sigma0", "sigma1", "F_s", "v_st"}
 #: The bench's Integer parameters that a scenario may give by name.
 _NAMED = {"flow_model": ph.FLOW_MODELS, "friction_model": ph.FRICTION_MODELS}
-#: The LuGre parameters with a fixed range (docs/model.md §9), checked by their rows' bounds.
-_RANGED = {p.name: p for p in ph.BENCH_PARAMETERS if p.name in ("sigma0", "v_st")}
 #: A chamber is filled from the supply and vented to the atmosphere: it cannot start outside
 #: [p_atm, p_s]. A start speed beyond the paper's operating domain |v| <= 1 m/s would leave the
 #: domain at the first step, so it is refused too, though the model holds up to higher speeds.
@@ -183,17 +179,13 @@ def _unknown_name(key: str, known: tuple[str, ...], what: str) -> str | None:
     return f"unknown {what}; " + (f"did you mean {close!r}?" if close else f"known: {', '.join(known)}")
 
 
-def _number_problem(value: Any, positive: bool = False, non_negative: bool = False) -> str | None:
-    """Why ``value`` is not a finite number (> 0, >= 0 if asked), or ``None``."""
+def _row_problem(row: Variable, value: Any) -> str | None:
+    """Why ``value`` cannot be the FMU parameter ``row``: not a number, or outside the bounds of its
+    row in the FMU's table (docs/model.md §2.2, the FMU's ``min``/``max``), or ``None``."""
     if isinstance(value, bool) or not isinstance(value, int | float):
         return f"must be a number (got {_short_repr(value)})"
-    if not math.isfinite(value):
-        return f"must be finite (got {value})"
-    if positive and value <= 0:
-        return f"must be > 0 (got {float(value)})"
-    if non_negative and value < 0:
-        return f"must be >= 0 (got {float(value)})"
-    return None
+    why = ph.bound_violation(value, row.minimum, row.maximum, row.open_minimum, row.unit)
+    return f"{why} (got {float(value):g})" if why else None
 
 
 def _bench_problem(key: str, value: Any) -> str | None:
@@ -204,7 +196,7 @@ def _bench_problem(key: str, value: Any) -> str | None:
                 isinstance(value, int | float) and not isinstance(value, bool) and value in named.values()):
             return None
         return f"must be one of {', '.join(named)} (got {_short_repr(value)})"
-    problem = _number_problem(value, positive=key in _POSITIVE, non_negative=key in _NON_NEGATIVE)
+    problem = _row_problem(BENCH_ROWS[key], value)
     if problem:
         return problem
     if key in _START_PRESSURES and not ph.P_ATM <= value <= ph.P_S:
@@ -215,8 +207,6 @@ def _bench_problem(key: str, value: Any) -> str | None:
                 f"(got {float(value):g})")
     if key == "tau_valve" and 0 < value < 1e-4:
         return f"must be 0 or at least 1e-4 s (got {float(value)})"
-    if key in _RANGED and (why := _RANGED[key].violation(value)):
-        return f"{why} (got {float(value):g})"
     return None
 
 
@@ -254,14 +244,15 @@ def _bench_json_schema() -> dict[str, Any]:
     properties: dict[str, Any] = {}
     for v in BENCH_PARAMETERS:
         prop: dict[str, Any] = {"type": "number", "description": f"{v.description} ({v.unit or '1'})"}
-        if v.name in _POSITIVE:
-            prop["exclusiveMinimum"] = 0
-        elif v.name in _NON_NEGATIVE:
-            prop["minimum"] = 0
-        elif v.name in _START_PRESSURES:
-            prop |= {"minimum": ph.P_ATM, "maximum": ph.P_S}
+        lo, hi, open_lo = v.minimum, v.maximum, v.open_minimum  # the FMU's bounds, or the scenario's narrower
+        if v.name in _START_PRESSURES:
+            lo, hi, open_lo = ph.P_ATM, ph.P_S, False
         elif v.name == "v_start":
-            prop |= {"minimum": -V_START_MAX, "maximum": V_START_MAX}
+            lo, hi = -V_START_MAX, V_START_MAX
+        if math.isfinite(lo):
+            prop["exclusiveMinimum" if open_lo else "minimum"] = lo
+        if math.isfinite(hi):
+            prop["maximum"] = hi
         if v.name == "flow_model":
             prop = {"enum": [*ph.FLOW_MODELS, *ph.FLOW_MODELS.values()], "description": v.description}
         properties[v.name] = prop

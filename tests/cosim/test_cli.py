@@ -50,7 +50,7 @@ def test_bad_scenario_exits_2_with_one_line_and_no_traceback(tmp_path):
     bad.write_text("name: bad\nbench:\n  M: -1\n")
     proc = subprocess.run([sys.executable, "-m", "cosim", "run", str(bad)], capture_output=True, text=True)
     assert proc.returncode == 2
-    assert proc.stderr.strip() == f"cosim: {bad}:3: bench.M: must be > 0 (got -1.0)"
+    assert proc.stderr.strip() == f"cosim: {bad}:3: bench.M: must be > 0 kg (got -1)"
 
 
 def test_schema_command_prints_json(capsys):

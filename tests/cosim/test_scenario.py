@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import textwrap
 
 import jsonschema
@@ -163,7 +164,7 @@ def test_every_problem_is_shown_one_a_line_with_file_line_and_key_path(tmp_path)
     assert str(info.value).splitlines() == [
         f"{path}:2: duration: must be > 0 (got -1)",
         f"{path}:4: bench.Fc: unknown bench parameter; did you mean 'F_c'?",
-        f"{path}:5: bench.M: must be > 0 (got 0.0)",
+        f"{path}:5: bench.M: must be > 0 kg (got 0)",
         f"{path}:7: controller.lamda: unknown key; did you mean 'lam'?",
     ]
 
@@ -206,6 +207,36 @@ def test_start_values_outside_the_supply_range_or_the_domain_are_refused(tmp_pat
     with pytest.raises(sc.ScenarioError) as info:
         sc.load(path)
     assert str(info.value).startswith(f"{path}:3: {message}"), str(info.value)
+
+
+def _outside(row) -> list[float]:
+    """Values just outside the bounds of an FMU parameter's row (on an open minimum: the minimum)."""
+    below = row.minimum if row.open_minimum else row.minimum - max(1.0, abs(row.minimum))
+    return [v for v in (below, row.maximum + max(1.0, abs(row.maximum))) if math.isfinite(v)]
+
+
+def test_every_bench_and_pid_parameter_is_checked_by_its_fmu_rows_bounds(tmp_path):
+    # the FMUs' tables hold the bounds (their min/max): the scenario refuses what the FMU would,
+    # with the table's words and unit, Kp < 0 and u_max > 100 V as well as M <= 0
+    from fmu_plant import bench_model, physics, pid_model
+
+    checked = 0
+    bench = [v for v in bench_model.variables() if v.causality == "parameter"]
+    for section, rows in (("bench", bench), ("load.pid", pid_model.PID_PARAMETERS)):
+        for row in rows:
+            name = row.name
+            if name in ("p_P_start", "p_N_start", "p_P_load_start", "p_N_load_start", "v_start"):
+                continue  # narrower ranges of the scenario's own (test above)
+            for value in _outside(row):
+                outer, _, inner = section.partition(".")
+                body = f"{outer}:\n  {inner}:\n    {name}: {value!r}\n" if inner else f"{outer}:\n  {name}: {value!r}\n"
+                with pytest.raises(sc.ScenarioError) as info:
+                    sc.load(write(tmp_path, "bound.yaml", f"name: b\n{body}"))
+                why = physics.bound_violation(value, row.minimum, row.maximum, row.open_minimum, row.unit)
+                line = 4 if inner else 3
+                assert str(info.value) == f"{tmp_path / 'bound.yaml'}:{line}: {section}.{name}: {why} (got {value:g})"
+                checked += 1
+    assert checked >= 30  # every bench and PID row with a bound, not a few
 
 
 def test_start_values_on_the_bounds_are_accepted(tmp_path):

@@ -92,7 +92,7 @@ def test_a_bad_value_in_one_generated_run_refuses_the_whole_sweep(tmp_path):
 
 def test_a_bad_override_points_at_the_sweep_file(tmp_path):
     path = write(tmp_path, HEADER + "overrides:\n  bench.M: -1.0\n")
-    with pytest.raises(SweepError, match=rf"^{path}:4: bench\.M: must be > 0 \(got -1\.0\) \[run 0 of"):
+    with pytest.raises(SweepError, match=rf"^{path}:4: bench\.M: must be > 0 kg \(got -1\) \[run 0 of"):
         sw.plan(path)
 
 

@@ -16,9 +16,10 @@ equations to generate) and returns their paths by model identifier. For each Cas
    ``modelDescription.xml``, ``binaries/linux64/<id>.so``, ``sources/`` (every C file and header,
    so that FMPy's ``compile`` rebuilds it) and ``documentation/index.html``.
 
-The build is cached: a content hash of everything an FMU depends on (physics, model modules,
-wrapper, codegen, docs, this file, CasADi's version, the compiler's version and flags) is stored
-beside the FMU; when it matches, the FMU is reused. ``CC`` selects the compiler (default ``cc``,
+The build is cached: a content hash of everything an FMU depends on (:func:`source_files`: the C
+it ships and every module of the project its build runs, its docstrings included; the versions of
+CasADi, NumPy, docutils and Python; the compiler command, version and flags) is stored beside the
+FMU; when it matches, the FMU is reused. ``CC`` selects the compiler (default ``cc``,
 then ``gcc``, then ``clang``).
 
 ``modelDescription.xml`` carries the package's version and license (its installed metadata), the
@@ -35,6 +36,7 @@ import fcntl
 import hashlib
 import logging
 import os
+import platform
 import shutil
 import subprocess
 import sys
@@ -45,7 +47,6 @@ from datetime import UTC, datetime
 from importlib import metadata
 from pathlib import Path
 
-import casadi as ca
 import fmpy
 
 from . import codegen, docs, sampled
@@ -54,6 +55,10 @@ from .model import ModelDefinition
 from .pid_model import load_pid
 
 PACKAGE_DIR = Path(__file__).parent
+CHECKOUT = PACKAGE_DIR.parent
+#: The libraries whose output goes into an FMU: CasADi writes the equations' C, NumPy computes the
+#: polynomial fit's coefficients (constants of the build), docutils renders the documentation.
+LIBRARIES = ("casadi", "numpy", "docutils")
 FMI_HEADERS = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
 FMI_HEADER_DIR = Path(fmpy.__file__).parent / "c-code"
 COMMON_FLAGS = ("-O2", "-fPIC", "-ffp-contract=off", "-fvisibility=hidden", "-DCASADI_SYMBOL_EXPORT=")
@@ -64,11 +69,8 @@ PLATFORM = "linux64"
 DISTRIBUTION = "pneumatic-cosim"
 AUTHOR = "the pneumatic-cosim authors"
 
-#: The models of the project's FMUs: identifier -> (factory, model module source).
-MODELS: dict[str, tuple[Callable[[], ModelDefinition], Path]] = {
-    "ElectropneumaticBench": (bench, PACKAGE_DIR / "bench_model.py"),
-    "LoadForcePID": (load_pid, PACKAGE_DIR / "pid_model.py"),
-}
+#: The CasADi models of the project's FMUs: identifier -> factory.
+MODELS: dict[str, Callable[[], ModelDefinition]] = {"ElectropneumaticBench": bench, "LoadForcePID": load_pid}
 #: The hand-written models: identifier -> factory (:mod:`fmu_plant.sampled`).
 SAMPLED_MODELS = sampled.MODELS
 
@@ -110,18 +112,21 @@ def _run(cmd: list[str], what: str) -> None:
 
 
 def source_files(model_id: str) -> list[Path]:
-    """The files the FMU ``model_id`` is generated from."""
+    """Every file the FMU ``model_id`` is built from: the C copied into its ``sources/`` (the
+    wrapper, the model's C files, the FMI headers) and the source of every module of the project
+    that its build runs, whose code, tables and docstrings make its C, ``modelDescription.xml``,
+    ``model_config.h`` and ``documentation/index.html``: all of ``fmu_plant`` and, for the
+    hand-written models, the ``controller`` package (the law's defaults and docstring) and the
+    reference of ``cosim.execution``. tests/fmu/test_build.py checks this against the modules a
+    build imports and the files its ``sources/`` holds."""
+    python = sorted(PACKAGE_DIR.glob("*.py"))
     if model_id in SAMPLED_MODELS:
-        specific = [sampled.WRAPPER_SOURCE, PACKAGE_DIR / "sampled.py", *SAMPLED_MODELS[model_id]().sources,
-                    PACKAGE_DIR.parent / "controller" / "nominal.py",
-                    PACKAGE_DIR.parent / "cosim" / "execution" / "reference.py"]
+        c_files = [sampled.WRAPPER_SOURCE, *SAMPLED_MODELS[model_id]().sources]
+        python += [*sorted((CHECKOUT / "controller").glob("*.py")), CHECKOUT / "cosim" / "__init__.py",
+                   *(CHECKOUT / "cosim" / "execution" / n for n in ("__init__.py", "reference.py"))]
     else:
-        specific = [MODELS[model_id][1], codegen.WRAPPER_SOURCE]
-    return [
-        PACKAGE_DIR / "physics.py", PACKAGE_DIR / "model.py", *specific,
-        PACKAGE_DIR / "codegen.py", PACKAGE_DIR / "docs.py", Path(__file__),
-        *(FMI_HEADER_DIR / n for n in FMI_HEADERS),
-    ]
+        c_files = [codegen.WRAPPER_SOURCE]
+    return [*python, *c_files, *(FMI_HEADER_DIR / n for n in FMI_HEADERS)]
 
 
 def provenance(model_id: str) -> codegen.Provenance:
@@ -137,13 +142,18 @@ def provenance(model_id: str) -> codegen.Provenance:
 
 
 def content_hash(model_id: str, cc: str) -> str:
-    """SHA-256 of everything the FMU ``model_id`` depends on."""
+    """SHA-256 of everything the FMU ``model_id`` depends on: its files (:func:`source_files`, each
+    by its path in the checkout), the versions of the libraries whose output goes into it
+    (:data:`LIBRARIES`) and of Python, the compiler command, its version and flags, the platform and
+    the FMU's provenance."""
     h = hashlib.sha256()
     for f in source_files(model_id):
-        h.update(f.name.encode() + b"\0" + f.read_bytes() + b"\0")
+        name = f.relative_to(CHECKOUT).as_posix() if f.is_relative_to(CHECKOUT) else f.name
+        h.update(name.encode() + b"\0" + f.read_bytes() + b"\0")
     info = provenance(model_id)
     # the date too: a touched source is a rebuild, so that a cached FMU is the bytes a build gives
-    for extra in (ca.__version__, compiler_version(cc), " ".join(COMMON_FLAGS + WRAPPER_FLAGS), sys.platform,
+    for extra in (*(metadata.version(lib) for lib in LIBRARIES), platform.python_version(), cc,
+                  compiler_version(cc), " ".join(COMMON_FLAGS + WRAPPER_FLAGS), sys.platform,
                   info.version, info.license, info.generation_date):
         h.update(extra.encode() + b"\0")
     return h.hexdigest()
@@ -238,7 +248,7 @@ def _build_in(model_id: str, cc: str, work: Path, fmu: Path) -> None:
         (root / "documentation" / "index.html").write_text(docs.documentation_html(model))
         write_zip(fmu, root)
         return
-    model = MODELS[model_id][0]()
+    model = MODELS[model_id]()
     codegen.generate(model, sources, provenance(model_id))
     shutil.copy(codegen.WRAPPER_SOURCE, sources / codegen.WRAPPER_SOURCE.name)
     for name in FMI_HEADERS:

@@ -81,6 +81,85 @@ def test_cache_reuses_and_build_is_reproducible(fmus, tmp_path):
         assert path.read_bytes() == fmus[name].read_bytes(), f"{name}: the same sources gave different bytes"
 
 
+GENERATION = """
+import json, sys, tempfile
+from pathlib import Path
+from fmu_plant import build, codegen, docs, sampled
+
+def project_modules():
+    files = (Path(m.__file__).resolve() for m in list(sys.modules.values()) if getattr(m, "__file__", None))
+    return {f.relative_to(build.CHECKOUT).as_posix() for f in files if f.is_relative_to(build.CHECKOUT)}
+
+seen = {}
+for model_id in [*build.MODELS, *build.SAMPLED_MODELS]:  # modules pile up: each model is charged for more
+    with tempfile.TemporaryDirectory() as tmp:
+        sources = Path(tmp) / "sources"
+        if model_id in build.SAMPLED_MODELS:
+            model = build.SAMPLED_MODELS[model_id]()
+            sampled.generate(model, sources, build.provenance(model_id))
+        else:
+            model = build.MODELS[model_id]()
+            codegen.generate(model, sources, build.provenance(model_id))
+        docs.documentation_html(model)
+        seen[model_id] = sorted(project_modules())
+print(json.dumps(seen))
+"""
+
+
+def test_the_cache_key_covers_every_module_a_build_runs_and_every_file_it_ships(fmus):
+    # a fresh interpreter that only generates the FMUs: the project's modules it imported are the
+    # build's Python inputs (code, tables, docstrings rendered into the documentation)
+    proc = subprocess.run([sys.executable, "-c", GENERATION], capture_output=True, text=True, timeout=600,
+                          cwd=build.CHECKOUT, check=True)
+    imported = json.loads(proc.stdout)
+    assert "controller/sliding.py" in imported["SlidingModeController"]  # its docstring is in the documentation
+    for model_id, modules in imported.items():
+        keyed = {f.relative_to(build.CHECKOUT).as_posix() for f in build.source_files(model_id)
+                 if f.is_relative_to(build.CHECKOUT)}
+        assert set(modules) <= keyed, (model_id, set(modules) - keyed)
+        with zipfile.ZipFile(fmus[model_id]) as zf:  # every C file and header shipped is keyed or generated
+            shipped = {Path(n).name for n in zf.namelist() if n.startswith("sources/")}
+        generated = {"model_config.h", f"{model_id}_equations.c", f"{model_id}_equations.h"}
+        assert shipped - generated <= {f.name for f in build.source_files(model_id)}, model_id
+
+
+def test_a_change_of_any_input_of_the_build_gives_a_new_key(monkeypatch, tmp_path):
+    monkeypatch.setenv("SOURCE_DATE_EPOCH", "1000")  # the date aside: the key must see the change itself
+    cc = build.find_compiler()
+    for model_id in [*build.MODELS, *build.SAMPLED_MODELS]:
+        real = build.source_files(model_id)
+        copies = [tmp_path / model_id / (f.relative_to(build.CHECKOUT) if f.is_relative_to(build.CHECKOUT)
+                                         else Path("fmpy") / f.name) for f in real]
+        for f, copy in zip(real, copies):
+            copy.parent.mkdir(parents=True, exist_ok=True)
+            copy.write_bytes(f.read_bytes())
+        with monkeypatch.context() as m:
+            m.setattr(build, "source_files", lambda _model_id, files=copies: files)
+            m.setattr(build, "compiler_version", lambda _cc: "cc 1.0")
+            m.setattr(build, "CHECKOUT", tmp_path / model_id)
+            base = build.content_hash(model_id, cc)
+            keys = {base}
+            for copy in copies:  # a comment or a docstring is a change as much as code
+                original = copy.read_bytes()
+                copy.write_bytes(original + b"\n")
+                keys.add(build.content_hash(model_id, cc))
+                copy.write_bytes(original)
+            assert len(keys) == len(copies) + 1, model_id
+            assert build.content_hash(model_id, cc) == base
+    base = build.content_hash("SlidingModeController", cc)
+    changed = {"cc": build.content_hash("SlidingModeController", f"{cc} -m64")}
+    for what, target, name, value in [
+        ("flags", build, "COMMON_FLAGS", (*build.COMMON_FLAGS, "-g")),
+        ("python", build.platform, "python_version", lambda: "3.99.0"),
+        ("docutils", build.metadata, "version",
+         lambda dist, version=build.metadata.version: "0.0" if dist == "docutils" else version(dist)),
+    ]:
+        with monkeypatch.context() as m:
+            m.setattr(target, name, value)
+            changed[what] = build.content_hash("SlidingModeController", cc)
+    assert base not in changed.values() and len(set(changed.values())) == len(changed), changed
+
+
 def test_no_compiler_is_one_clear_line(monkeypatch, tmp_path, capsys):
     monkeypatch.setenv("CC", "no-such-cc-compiler")
     assert cli_main(["build", "--out", str(tmp_path), "--force"]) == 1

@@ -51,16 +51,23 @@ def scenario_file(folder: Path, name: str = "quick", **keys: str) -> Path:
     return path
 
 
-def start(args: list[str], tmp_path: Path, hold: str | None = None) -> tuple[subprocess.Popen, Path]:
+def ignore_sigint() -> None:
+    """As a non-interactive shell starts a job with ``&``: SIGINT ignored, inherited by the child."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def start(args: list[str], tmp_path: Path, hold: str | None = None,
+          sigint_ignored: bool = False) -> tuple[subprocess.Popen, Path]:
     """``python -m cosim args`` in the background, stderr into a file (returned) and stdout into
-    the same name with ``.out``."""
+    the same name with ``.out``; ``sigint_ignored``: started with SIGINT ignored."""
     err = tmp_path / f"stderr-{time.monotonic_ns()}.txt"
     env = {**os.environ}
     env.pop("COSIM_TEST_HOLD", None)
     if hold:
         env["COSIM_TEST_HOLD"] = hold
     with err.open("w") as f, err.with_suffix(".out").open("w") as o:
-        proc = subprocess.Popen([sys.executable, "-m", "cosim", *args], stdout=o, stderr=f, env=env, cwd=ROOT)
+        proc = subprocess.Popen([sys.executable, "-m", "cosim", *args], stdout=o, stderr=f, env=env, cwd=ROOT,
+                                preexec_fn=ignore_sigint if sigint_ignored else None)
     return proc, err
 
 
@@ -173,6 +180,51 @@ def test_a_signal_at_any_moment_leaves_whole_rows_and_says_what_happened(tmp_pat
         assert "after 5000 of 5000 steps" not in stdout + metrics["error"]
         assert f"interrupted while {stopped_while}" in stdout
     assert not list(out.glob("*.png")) or point == "figures"
+
+
+def still_running_after_sigint(proc: subprocess.Popen) -> bool:
+    proc.send_signal(signal.SIGINT)
+    time.sleep(1.0)  # time enough for a handler to stop it
+    return proc.poll() is None
+
+
+def test_a_process_started_with_sigint_ignored_keeps_ignoring_it_while_starting(tmp_path):
+    out = tmp_path / "run"
+    proc, err = start(["run", "--out", str(out)], tmp_path, hold="import", sigint_ignored=True)
+    wait_until(lambda: "test hold at import" in err.read_text())
+    assert still_running_after_sigint(proc)
+    proc.send_signal(signal.SIGTERM)  # SIGTERM, not ignored, still stops it
+    assert proc.wait(timeout=60) == 128 + signal.SIGTERM
+    assert cosim_lines(err) == ["cosim: test hold at import", "cosim: interrupted by SIGTERM while starting"]
+
+
+@pytest.mark.fmu
+def test_a_run_started_with_sigint_ignored_keeps_ignoring_it_while_it_runs(tmp_path):
+    out = tmp_path / "run"
+    path = scenario_file(tmp_path, duration="0.2")
+    proc, err = start(["run", str(path), "--out", str(out)], tmp_path, hold="setup", sigint_ignored=True)
+    wait_until(lambda: "test hold at setup" in err.read_text())
+    assert still_running_after_sigint(proc)
+    proc.send_signal(signal.SIGTERM)
+    assert proc.wait(timeout=120) == 128 + signal.SIGTERM
+    # the run notes the first signal it handles: SIGTERM, the SIGINT never reached it
+    assert assert_consistent(out, "interrupted")["error"] == "interrupted by SIGTERM before the first step"
+
+
+def test_the_cli_and_the_run_leave_an_ignored_sigint_ignored():
+    from cosim.execution.master import StopSignals
+
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        with cli._signals_alike():
+            assert signal.getsignal(signal.SIGINT) is signal.SIG_IGN
+            assert signal.getsignal(signal.SIGTERM) is cli._raise_stopped
+            with StopSignals() as stop:
+                assert signal.getsignal(signal.SIGINT) is signal.SIG_IGN
+                assert signal.getsignal(signal.SIGTERM) == stop._note
+        assert signal.getsignal(signal.SIGINT) is signal.SIG_IGN
+    finally:
+        signal.signal(signal.SIGINT, previous)
 
 
 # ------------------------------------------------------------------------------------------
@@ -514,6 +566,84 @@ def test_cosim_run_of_a_controller_returning_1e300_fails_in_one_line(tmp_path):
     lines = cosim_lines_text(proc.stderr)
     assert len(lines) == 1 and lines[0].startswith("cosim: quick: failed: "), lines
     assert json.loads((tmp_path / "run" / "metrics.json").read_text())["status"] == "failed"
+
+
+# ------------------------------------------------------------------------------------------
+# A user controller that raises or returns the wrong thing
+# ------------------------------------------------------------------------------------------
+
+
+class Faulty(Controller):
+    """A user controller that commands 0 V and, at step ``at``, raises or returns something other
+    than a ControlOutput of numbers (``how``). It takes the scenario's sensing chain and ignores it."""
+
+    def __init__(self, Ts: float, at: int = 0, how: str = "raise", sensing=None) -> None:
+        self.Ts, self.at, self.how, self.k = Ts, at, how, 0
+
+    def reset(self) -> None:
+        if self.how == "reset":
+            raise OSError("calibration table missing")
+        self.k = 0
+
+    def step(self, t, measured, reference):
+        k, self.k = self.k, self.k + 1
+        if k < self.at:
+            return ControlOutput(0.0)
+        return {"raise": lambda: ControlOutput(1.0 / 0.0), "float": lambda: 0.0,
+                "u": lambda: ControlOutput("0.5"), "sigma": lambda: ControlOutput(0.0, sigma=[1.0])}[self.how]()
+
+
+FAULTS = {
+    "raise": "ZeroDivisionError: float division by zero",
+    "float": "TypeError: step() returned float, not ControlOutput",
+    "u": "TypeError: step() returned u = '0.5', not a number",
+    "sigma": "TypeError: step() returned sigma = [1.0], not a number",
+}
+
+
+@pytest.mark.parametrize("how", FAULTS)
+def test_a_controller_failing_names_itself_and_the_time_and_keeps_the_steps_before(tmp_path, how):
+    """The Python master (mock slaves); the C kernel's path is the subprocess test below."""
+    scen = sc.from_data({"name": "faulty", "duration": 0.05, "step": 1e-3, "output": {"plots": False}})
+    out = tmp_path / "run"
+    result = run_scenario(scen, out, slaves=(mock_bench(), CountingPID()), controller=Faulty(1e-3, 17, how))
+    assert result.error == f"controller tests.cosim.test_reliability:Faulty at t = 0.017 s: {FAULTS[how]}"
+    metrics = assert_consistent(out, "failed")
+    assert metrics["error"] == result.error and metrics["steps"] == 17
+
+
+def test_a_controller_whose_reset_raises_fails_the_run_before_any_step(tmp_path):
+    scen = sc.from_data({"name": "faulty", "duration": 0.05, "step": 1e-3, "output": {"plots": False}})
+    result = run_scenario(scen, tmp_path, slaves=(mock_bench(), CountingPID()), controller=Faulty(1e-3, 0, "reset"))
+    assert result.error == ("controller tests.cosim.test_reliability:Faulty in reset(): "
+                            "OSError: calibration table missing")
+    assert assert_consistent(tmp_path, "failed")["steps"] == 0
+
+
+@pytest.mark.fmu
+@pytest.mark.parametrize("how", FAULTS)
+def test_a_controller_failing_midway_on_the_c_kernel_keeps_whole_rows_up_to_it(tmp_path, how):
+    # step 10617 is inside the second chunk of rows (10 000 steps each) of a run of 11 000; a field
+    # other than u is checked when the chunk's rows are written, the failure still named at its step
+    scen = sc.load(scenario_file(tmp_path, duration="2.2"))
+    out = tmp_path / "run"
+    result = run_scenario(scen, out, controller=Faulty(scen.step, 10617, how))
+    assert result.error == f"controller tests.cosim.test_reliability:Faulty at t = 2.1234 s: {FAULTS[how]}"
+    metrics = assert_consistent(out, "failed")
+    assert metrics["error"] == result.error and metrics["steps"] == 10617
+
+
+@pytest.mark.fmu
+def test_cosim_run_of_a_controller_that_raises_says_which_and_when_and_exits_1(tmp_path):
+    path = scenario_file(tmp_path, duration="0.1",
+                         controller="{type: tests.cosim.test_reliability:Faulty, params: {at: 123}}")
+    out = tmp_path / "run"
+    proc = subprocess.run([sys.executable, "-m", "cosim", "run", str(path), "--out", str(out)],
+                          capture_output=True, text=True, cwd=ROOT, timeout=300)
+    error = f"controller tests.cosim.test_reliability:Faulty at t = 0.0246 s: {FAULTS['raise']}"
+    assert (proc.returncode, cosim_lines_text(proc.stderr)) == (1, [f"cosim: quick: failed: {error}"])
+    metrics = assert_consistent(out, "failed")
+    assert metrics["error"] == error and metrics["steps"] == 123
 
 
 # ------------------------------------------------------------------------------------------

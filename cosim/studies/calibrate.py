@@ -508,8 +508,14 @@ def _cma(cal: Calibration, ev: Evaluations, space: _Space) -> tuple[str, str]:
     # its own random stream, so that nothing else drawing from NumPy's changes the path a rerun
     # follows through the cache
     rng = np.random.default_rng(cal.optimizer.seed)
+    # Diagonal decoding (dd-CMA, Akimoto and Hansen 2020) adapts a scale per coordinate on top of
+    # the covariance, much faster than the covariance learns it. The bounds' box scales the
+    # coordinates badly: on the synthetic trace the loss's curvature along u_db is 2000 times that
+    # along phi_scale (condition 1.5e4, 28 once each coordinate is rescaled), and plain CMA-ES
+    # spent its 400 evaluations learning that scale (docs/calibration.md, "The optimisers").
     options = {"bounds": [0.0, 1.0], "seed": cal.optimizer.seed, "verbose": -9, "tolx": 1e-5,
-               "maxfevals": ev.budget, "randn": lambda *shape: rng.standard_normal(shape)}
+               "maxfevals": ev.budget, "randn": lambda *shape: rng.standard_normal(shape),
+               "CMA_diagonal_decoding": 1}
     z0 = space.z(start_point(cal))
     for j, key in enumerate(cal.choices, start=len(cal.parameters)):
         if key not in cal.optimizer.start:  # the middle of the coordinate: every value about as likely

@@ -23,6 +23,8 @@ ROOT = Path(__file__).resolve().parents[2]
 SWITCHING = ROOT / "scenarios" / "paper" / "switching.yaml"
 PARAMETERS = {"bench.F_c": [0.0, 150.0], "bench.tau_valve": [1.0e-4, 5.0e-3], "bench.u_db": [0.0, 0.5],
               "bench.phi_scale": [0.85, 1.15]}
+#: cma's budget to recover the four (with its default seed; docs/calibration.md, "The optimisers")
+CMA_BUDGET = 300
 
 
 def _tool():
@@ -150,10 +152,14 @@ def test_calibration_files_are_not_listed_as_scenarios():
 
 @pytest.fixture(scope="module")
 def synthetic(tmp_path_factory):
-    """A synthetic recording: 0.2 s at rest, then 2 s of the paper's switching law closed loop on
-    the bench of the tool's true values, with the tool's sensor noise."""
+    """A synthetic recording: 0.2 s at rest, then 3 s of the paper's switching law closed loop on
+    the bench of the tool's true values, with the tool's sensor noise.
+
+    3 s, not 2: on 2 s of this noise the data themselves put phi_scale 4.7 % of its bounds from
+    the true value (least_squares's optimum, the true value just outside its 95 % interval), so a
+    5 % test there would measure the noise more than the optimiser; on 3 s, 1.2 %."""
     folder = tmp_path_factory.mktemp("calibration")
-    _tool().make_trace(folder / "trace.csv", duration=2.0)
+    _tool().make_trace(folder / "trace.csv", duration=3.0)
     return folder
 
 
@@ -183,7 +189,7 @@ def test_a_failing_point_is_a_bad_point_not_a_crash(synthetic):
     assert gone["status"] == "failed" and "no FMU" in gone["error"]
     true = {f"bench.{k}": v for k, v in _tool().TRUE_BENCH.items()}
     good = cb.evaluate(problem, true)
-    assert good["status"] == "ok" and good["residuals"].size == 5 * 2199
+    assert good["status"] == "ok" and good["residuals"].size == 5 * 3199
     # the process's bench FMU is reset between evaluations: the same point, the same bits
     assert cb.evaluate(problem, {"bench.F_c": 10.0})["loss"] > 10 * good["loss"]
     np.testing.assert_array_equal(cb.evaluate(problem, true)["residuals"], good["residuals"])
@@ -215,14 +221,11 @@ def test_least_squares_recovers_the_bench_and_a_rerun_resumes(synthetic, tmp_pat
 
 
 @pytest.mark.fmu
-def test_cma_recovers_the_friction_and_the_dead_band(synthetic, tmp_path):
-    # the four values at once take cma about 400 evaluations of a 6 s trace: tools/calibration_recovery.py
-    path = write_synthetic(synthetic, method="cma", evaluations=60,
-                           parameters={"bench.F_c": PARAMETERS["bench.F_c"], "bench.u_db": PARAMETERS["bench.u_db"]},
-                           known={"tau_valve": 2.0e-3, "phi_scale": 1.05})
+def test_cma_recovers_the_bench(synthetic, tmp_path):
+    path = write_synthetic(synthetic, method="cma", evaluations=CMA_BUDGET)
     assert cli.main(["calibrate", str(path), "--out", str(tmp_path / "out"), "--in-process"]) == 0
     report, errors = _recovered(tmp_path / "out")
-    assert report["evaluations"] <= 60
+    assert report["evaluations"] <= CMA_BUDGET
     assert max(errors.values()) < 0.05, errors
     # the generations are drawn again from the seed: a rerun finds every point in the cache
     assert cli.main(["calibrate", str(path), "--out", str(tmp_path / "out"), "--in-process"]) == 0

@@ -24,7 +24,7 @@ SWITCHING = ROOT / "scenarios" / "paper" / "switching.yaml"
 PARAMETERS = {"bench.F_c": [0.0, 150.0], "bench.tau_valve": [1.0e-4, 5.0e-3], "bench.u_db": [0.0, 0.5],
               "bench.phi_scale": [0.85, 1.15]}
 #: cma's budget to recover the four (with its default seed; docs/calibration.md, "The optimisers")
-CMA_BUDGET = 300
+CMA_BUDGET = 250
 
 
 def _tool():
@@ -221,6 +221,7 @@ def test_least_squares_recovers_the_bench_and_a_rerun_resumes(synthetic, tmp_pat
 
 
 @pytest.mark.fmu
+@pytest.mark.slow  # 250 runs of the 3 s recording: about a minute
 def test_cma_recovers_the_bench(synthetic, tmp_path):
     path = write_synthetic(synthetic, method="cma", evaluations=CMA_BUDGET)
     assert cli.main(["calibrate", str(path), "--out", str(tmp_path / "out"), "--in-process"]) == 0

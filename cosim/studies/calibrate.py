@@ -535,7 +535,7 @@ def intervals(space: _Space, x: dict[str, float], r: np.ndarray, J: np.ndarray) 
     m, p = J.shape
     s2 = float(r @ r) / (m - p) if m > p else math.inf
     _, singular, vt = np.linalg.svd(J, full_matrices=False)
-    seen = singular > RANK_TOLERANCE * singular[0] if singular[0] > 0 else np.zeros(p, bool)
+    seen = singular > RANK_TOLERANCE * singular[0] if singular[0] > 0 else np.zeros(singular.size, bool)
     out: dict[str, list[float] | str] = {}
     for i, key in enumerate(space.keys):
         blind = np.any(~seen & (vt[:, i] ** 2 > 1e-6))

@@ -410,3 +410,14 @@ def test_the_differentiators_l_is_held_to_its_chains_range(tmp_path):
     refused = cb.evaluate(problem, {**point, "sensing.order": 2})  # §4's differentiator: 1e3..1e5
     assert refused["status"] == "failed" and "sensing.L = 300 is outside 1000..100000" in refused["error"]
     assert cb.evaluate(problem, {**point, "sensing.order": 3})["status"] == "ok"  # §9's: 1e2..1e6
+
+
+@pytest.mark.parametrize("m", [16, 40])
+def test_intervals_at_a_point_inside_every_band(m):
+    # a metrics search that meets every band ends where the residuals and their Jacobian are all 0,
+    # with fewer residuals than parameters (16 goals, 20 coordinates): nothing is identifiable
+    cal, _ = load_calibration(ROOT / "scenarios" / "calibration" / "paper-fidelity.yaml")
+    space = cb._Space(cal)
+    x = cb.start_point(cal)
+    found = cb.intervals(space, x, np.zeros(m), np.zeros((m, len(space.keys))))
+    assert found == dict.fromkeys(space.keys, "not identifiable")

@@ -4,7 +4,8 @@
 
 OUT is the search's output folder (default ``results/calibrations/paper-fidelity``, what
 ``cosim calibrate scenarios/calibration/paper-fidelity.yaml`` writes). Reads every evaluation
-in ``OUT/evaluations/``, prints the number of evaluations, the best point (the lowest loss) with
+in ``OUT/evaluations/``, prints the number of evaluations, the best point (the lowest loss, the farthest inside the bands
+among ties) with
 its Table I and bands, and writes:
 
 * ``fidelity-pareto.png``: each evaluation's switching Mean(alpha) in motion against the summed
@@ -50,6 +51,19 @@ def misses(entry: dict) -> dict[str, float]:
             for rule in (*table.BANDS, *table.MOTION_BANDS)}
 
 
+def margin(entry: dict) -> float:
+    """How far inside every band the point is: the least distance to a band's edge, in the band's unit
+    (negative outside a band)."""
+    from cosim.reports import table
+
+    least = math.inf
+    for rule in (*table.BANDS, *table.MOTION_BANDS):
+        for term in rule.terms:
+            v = table.value_of(term, entry["runs"])
+            least = min(least, min(v - rule.lo, rule.hi - v) / rule.unit)
+    return least
+
+
 def front(x: np.ndarray, y: np.ndarray) -> np.ndarray:
     """Indices of the points no other point beats on both (higher ``x``, lower ``y``), by ``x``."""
     order = np.argsort(-x, kind="stable")
@@ -82,12 +96,16 @@ def main() -> None:
     if not entries:
         sys.exit(f"{out}/evaluations: no evaluation that ran")
     losses = np.array([e["loss"] for e in entries])
-    best = entries[int(np.argmin(losses))]
+    # the lowest loss; among points that tie (several inside every band, loss 0), the one farthest inside
+    chosen = min(range(len(entries)), key=lambda i: (losses[i], -margin(entries[i])))
+    best = entries[chosen]
     report = json.loads((out / "calibration.json").read_text()) if (out / "calibration.json").is_file() else {}
     print(f"{len(entries)} evaluations that ran in {out}/evaluations"
           + (f"; the last calibration.json: {report.get('evaluations')} evaluations, {report.get('wall_s', 0):.0f} s "
              f"on {report.get('workers')} worker(s), {report.get('status')}" if report else ""))
-    print(f"\nbest point (loss {best['loss']:.4g}):")
+    tied = int(np.sum(losses == losses[chosen]))
+    print(f"\nbest point (loss {best['loss']:.4g}; {tied} point(s) at that loss, this one the farthest inside "
+          f"the bands: least margin {margin(best):.4g} of a band's unit; evaluation {best.get('key', '?')}):")
     for key, value in best["point"].items():
         print(f"  {key} = {value}")
     print()
@@ -134,7 +152,7 @@ def main() -> None:
     cols = 4
     rows = math.ceil(len(keys) / cols)
     fig, axes = plt.subplots(rows, cols, figsize=(3.2 * cols, 2.5 * rows), squeeze=False)
-    colour = np.log10(losses)
+    colour = np.log10(losses + 1e-4)  # a loss of 0 (inside every band) drawn as 1e-4
     for ax, key in zip(axes.flat, keys, strict=False):
         values = [e["point"][key] for e in entries]
         if isinstance(values[0], str) or key.rsplit(".", 1)[-1] in ("order", "filter", "delay_samples", "mode"):
@@ -147,7 +165,7 @@ def main() -> None:
             if key.endswith((".L", ".w_f", ".sigma0", ".v_st")):
                 ax.set_xscale("log")
         ax.scatter(x, alpha, s=6, c=colour, cmap="viridis_r")
-        i = int(np.argmin(losses))
+        i = chosen
         ax.plot([x[i]], [alpha[i]], "*", ms=10, color="tab:red")
         ax.axhline(0.35, color="tab:green", ls="--", lw=0.8)
         ax.set_title(key, fontsize=8)
@@ -157,7 +175,7 @@ def main() -> None:
     for ax in axes[:, 0]:
         ax.set_ylabel("switching alpha, motion", fontsize=8)
     fig.suptitle("what each searched value does to the switching law's Mean(alpha) in motion "
-                 "(colour: log10 loss, yellow the lowest; star: the best point)")
+                 "(colour: log10(loss + 1e-4), yellow the lowest; star: the best point)")
     fig.tight_layout()
     print(_save(fig, figures / "fidelity-mechanisms.png"))
 

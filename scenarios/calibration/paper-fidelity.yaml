@@ -43,7 +43,7 @@ optimizer:
   evaluations: 600
   seed: 1
   log: [sensing.L, sensing.w_f, bench.sigma0, bench.v_st]
-  start:                             # the paper scenarios' bench (scenarios/paper/_base.yaml)
+  start:                             # the first reproduction's bench, where the search began
     bench.phi_scale: 1.15
     bench.psi_scale: 0.95
     bench.F_c: 50.0

@@ -8,3 +8,8 @@ bench:
   tau_valve: 0.0
   u_db: 0.0
   T: 293.0
+  friction_model: tanh  # with F_c = 0: no friction at all
+sensing:                # ideal sensors; the controller's differentiator stays
+  y_noise: 0.0
+  y_quant: 0.0
+  p_noise: 0.0

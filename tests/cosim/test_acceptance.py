@@ -1,9 +1,9 @@
-"""docs/model.md §8's acceptance bands of Table I, asserted from the golden runs of the paper scenarios.
+"""docs/model.md §8's acceptance bands of Table I and §9's bands in motion, asserted from the golden runs
+of the paper scenarios.
 
-The goldens are the calibrated bench's runs (scenarios/paper/_base.yaml). One band, switching's
-Mean(alpha) in 0.5..0.85, is not reached together with the others by any bench tried inside docs/model.md
-§2.2's ranges (docs/reproduction.md: the calibration scan and the search): it is an expected failure,
-strict, so that reaching it turns this test red and the calibration gets revisited.
+The goldens are the calibrated bench's runs (scenarios/paper/_base.yaml), the bench the fidelity
+search found inside docs/model.md §2.2's ranges and §9's choices (docs/reproduction.md, "The search").
+Every band is asserted; none is an expected failure.
 """
 
 from __future__ import annotations
@@ -15,26 +15,20 @@ import pytest
 
 from cosim.reports import golden, table
 
-UNREACHED = {"Mean(alpha) switching"}
-UNREACHED_WHY = "not reached together with the other bands by any bench tried (docs/reproduction.md)"
-
 
 def golden_metrics() -> dict[str, dict]:
     return {law: json.loads((golden.GOLDEN_DIR / f"paper-{law}" / "metrics.json").read_text())
             for law in table.LAWS}
 
 
-BANDS = [b.name for b in table.acceptance({law: {"energy": 1, "mean_abs_error": 1, "std_u": 1, "mean_alpha": 1}
-                                           for law in table.LAWS})]
+BANDS = [rule.name for rule in (*table.BANDS, *table.MOTION_BANDS)]
 
 
-@pytest.mark.parametrize(
-    "band",
-    [pytest.param(b, marks=pytest.mark.xfail(strict=True, reason=UNREACHED_WHY)) if b in UNREACHED else b
-     for b in BANDS],
-)
+@pytest.mark.parametrize("band", BANDS)
 def test_golden_runs_meet_the_acceptance_band(band):
-    found = {b.name: b for b in table.acceptance(golden_metrics())}[band]
+    m = golden_metrics()
+    assert table.motion(m) is not None, "the golden metrics have no by_phase: regenerate them by the command"
+    found = {b.name: b for b in (*table.acceptance(m), *table.motion_acceptance(m))}[band]
     assert found.holds, f"{band}: {found.value} (wanted {found.wanted})"
 
 

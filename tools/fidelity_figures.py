@@ -4,9 +4,8 @@
 
 OUT is the search's output folder (default ``results/calibrations/paper-fidelity``, what
 ``cosim calibrate scenarios/calibration/paper-fidelity.yaml`` writes). Reads every evaluation
-in ``OUT/evaluations/``, prints the number of evaluations, the best point (the lowest loss, the farthest inside the bands
-among ties) with
-its Table I and bands, and writes:
+in ``OUT/evaluations/``, prints the number of evaluations, the best point (the lowest loss; among
+ties, the farthest inside the bands) with its Table I and bands, and writes:
 
 * ``fidelity-pareto.png``: each evaluation's switching Mean(alpha) in motion against the summed
   miss of every other band (the loss without the alpha bands), the front of the points no other

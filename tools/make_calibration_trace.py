@@ -1,7 +1,7 @@
 """Make the synthetic measured trace of ``scenarios/calibration/``: ``python tools/make_calibration_trace.py``.
 
 A stand-in for a recording on a real bench (docs/calibration.md): the logger starts with the bench
-at rest and both valves at 0 V for :data:`REST` seconds, then the paper's switching scenario runs
+at rest and both valves at 0 V for :data:`REST` seconds, then the paper's switching law runs
 closed loop on a bench with known values of ``F_c``, ``tau_valve``, ``u_db`` and ``phi_scale``
 (:data:`TRUE_BENCH`), its controller sampling at the trace's step, from the state the rest left.
 The trace keeps what a data logger on that bench records at each sample: the commands ``u`` and
@@ -26,6 +26,13 @@ from cosim import scenario as sc  # noqa: E402
 
 #: The bench values the calibration must recover (inside docs/model.md §2.2's ranges).
 TRUE_BENCH = {"F_c": 80.0, "tau_valve": 2.0e-3, "u_db": 0.2, "phi_scale": 1.05}
+#: The recorded bench's other values, and the controller's sensing: those of the first reproduction's
+#: paper scenarios (docs/reproduction.md), under which the shipped trace was recorded; fixed here, so
+#: that the paper scenarios' later calibration does not change the recording.
+RECORDED_BENCH = {"flow_model": "iso6358", "phi_scale": 1.15, "psi_scale": 0.95, "F_c": 50.0,
+                  "tau_valve": 1.5e-3, "u_db": 0.3}
+RECORDED_SENSING = {"mode": "differentiator", "order": 2, "filter": 0, "L": 1000.0,
+                    "y_noise": 0.0, "y_quant": 0.0, "p_noise": 0.0}
 #: Sensor noise, standard deviations in SI units: a 5 um position sensor, 1 kPa pressure sensors.
 NOISE = {"y": 5e-6, "p_P": 1e3, "p_N": 1e3, "p_P_load": 1e3, "p_N_load": 1e3}
 COLUMNS = ("time", "u", "u_load", "y", "p_P", "p_N", "p_P_load", "p_N_load")
@@ -45,7 +52,8 @@ def make_trace(out: Path, duration: float = DURATION, step: float = STEP, seed: 
     data = sc.load(ROOT / "scenarios" / "paper" / "switching.yaml").resolved()
     data |= {"name": "calibration-truth", "duration": duration, "step": step,
              "output": {"trace": False, "plots": False}}
-    data["bench"] = {**data["bench"], **(TRUE_BENCH if bench is None else bench)}
+    data["bench"] = {**RECORDED_BENCH, **(TRUE_BENCH if bench is None else bench)}
+    data["sensing"] = {**data["sensing"], **RECORDED_SENSING}
     scenario = sc.from_data(data)
     rest = DirectFMUSlave(build_all()["ElectropneumaticBench"], "bench", inputs=("u", "u_load"),
                           outputs=("y", "v", "p_P", "p_N", "p_P_load", "p_N_load"))

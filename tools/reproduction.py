@@ -5,8 +5,8 @@ Runs, on two processes:
 1. the four paper scenarios on the calibrated bench (Table I, docs/model.md §8's bands, the figures);
 2. the four nominal-bench variants;
 3. the sensitivity table: the calibrated bench with each unmodelled effect removed in turn;
-4. the calibration scan: the points tried when calibrating (docs/model.md §2.2's starting values and moves
-   inside the allowed ranges), with the bands each satisfies;
+4. the calibration scan of the first reproduction: the points tried around its bench (docs/model.md §2.2's
+   starting values and moves inside the allowed ranges), with the bands each satisfies;
 5. Theorem 1 with ``a_M``, ``b_m``, ``b_M`` estimated along the calibrated switching and twisting runs.
 
 Writes ``docs/reproduction-results.md`` and copies the switching run's figures to ``docs/figures/``.
@@ -29,22 +29,39 @@ PAPER = ROOT / "scenarios" / "paper"
 OUT = ROOT / "results" / "reproduction"
 DOCS = ROOT / "docs"
 
-#: Each unmodelled effect of the calibrated bench, and what "removed" means for it.
+_BENCH = sc.load(PAPER / "_base.yaml").bench
+_SENSING = sc.load(PAPER / "_base.yaml").sensing
+
+#: Each unmodelled effect and open choice of the calibrated bench, and what "removed" means for it.
 EFFECTS = {
     "ISO 6358 flows (-> the controller's polynomial)": {"bench": {"flow_model": "polynomial"}},
-    "leakage x1.15 (phi_scale -> 1)": {"bench": {"phi_scale": 1.0}},
-    "controlled flow x0.95 (psi_scale -> 1)": {"bench": {"psi_scale": 1.0}},
-    "Coulomb friction 50 N (F_c -> 0)": {"bench": {"F_c": 0.0}},
-    "valve lag 1.5 ms (tau_valve -> 0)": {"bench": {"tau_valve": 0.0}},
-    "dead band 0.3 V (u_db -> 0)": {"bench": {"u_db": 0.0}},
+    f"leakage x{_BENCH['phi_scale']:g} (phi_scale -> 1)": {"bench": {"phi_scale": 1.0}},
+    f"controlled flow x{_BENCH['psi_scale']:g} (psi_scale -> 1)": {"bench": {"psi_scale": 1.0}},
+    f"chamber temperature {_BENCH['T']:g} K (T -> 293 K)": {"bench": {"T": 293.0}},
+    "LuGre friction (-> tanh, same F_c)": {"bench": {"friction_model": "tanh"}},
+    f"friction {_BENCH['F_c']:g} N (-> none)": {"bench": {"friction_model": "tanh", "F_c": 0.0}},
+    f"valve lag {_BENCH['tau_valve'] * 1e3:g} ms (tau_valve -> 0)": {"bench": {"tau_valve": 0.0}},
+    f"dead band {_BENCH['u_db']:g} V (u_db -> 0)": {"bench": {"u_db": 0.0}},
+    "sensor noise and quantisation (-> none)": {"sensing": {"y_noise": 0.0, "y_quant": 0.0, "p_noise": 0.0}},
+    f"third-order differentiator, L = {_SENSING.L:g} (-> second order, L = 1000)":
+        {"sensing": {"order": 2, "L": 1000.0}},
     "differentiator (sensing -> ideal v, a)": {"sensing": {"mode": "ideal"}},
 }
 
-#: The calibration scan: docs/model.md §2.2's starting point, then moves inside the allowed ranges.
+#: The first reproduction's bench, before the fidelity search (docs/reproduction.md): the calibration
+#: scan below moves around it.
+FIRST_BENCH = {
+    "bench": {"phi_scale": 1.15, "psi_scale": 0.95, "F_c": 50.0, "tau_valve": 1.5e-3, "u_db": 0.3, "T": 293.0,
+              "friction_model": "tanh"},
+    "sensing": {"order": 2, "L": 1000.0, "y_noise": 0.0, "y_quant": 0.0, "p_noise": 0.0},
+}
+
+#: The calibration scan of the first reproduction: docs/model.md §2.2's starting point, then moves
+#: inside the allowed ranges, each applied to :data:`FIRST_BENCH`.
 SCAN = {
     "docs/model.md §2.2 starting values (u_db = 0)": {"bench": {"u_db": 0.0}},
     "u_db = 0.15 V": {"bench": {"u_db": 0.15}},
-    "u_db = 0.3 V (calibrated)": {},
+    "u_db = 0.3 V (the first reproduction's bench)": {},
     "u_db = 0.5 V": {"bench": {"u_db": 0.5}},
     "u_db = 0.3, F_c = 150 N": {"bench": {"F_c": 150.0}},
     "u_db = 0.3, tau_valve = 5 ms, F_c = 150 N": {"bench": {"tau_valve": 5e-3, "F_c": 150.0}},
@@ -58,6 +75,8 @@ SCAN = {
     "u_db = 0, F_c = 150 N, tau_valve = 5 ms": {"bench": {"u_db": 0.0, "F_c": 150.0, "tau_valve": 5e-3}},
     "u_db = 0, tau_valve = 5 ms": {"bench": {"u_db": 0.0, "tau_valve": 5e-3}},
 }
+SCAN = {label: {key: {**FIRST_BENCH.get(key, {}), **change.get(key, {})} for key in {*FIRST_BENCH, *change}}
+        for label, change in SCAN.items()}
 
 
 DURATION: float | None = None  # --duration, for a quick look; the document uses the scenarios' 60 s

@@ -515,7 +515,7 @@ def _cma(cal: Calibration, ev: Evaluations, space: _Space) -> tuple[str, str]:
     # spent its 400 evaluations learning that scale (docs/calibration.md, "The optimisers").
     options = {"bounds": [0.0, 1.0], "seed": cal.optimizer.seed, "verbose": -9, "tolx": 1e-5,
                "maxfevals": ev.budget, "randn": lambda *shape: rng.standard_normal(shape),
-               "CMA_diagonal_decoding": 1}
+               "CMA_diagonal_decoding": int(cal.optimizer.diagonal_decoding)}
     z0 = space.z(start_point(cal))
     for j, key in enumerate(cal.choices, start=len(cal.parameters)):
         if key not in cal.optimizer.start:  # the middle of the coordinate: every value about as likely

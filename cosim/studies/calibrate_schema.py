@@ -67,6 +67,10 @@ class Optimizer(sc._Strict):
         default_factory=dict, description="start values; default: mid-bounds, a choice's first value"
     )
     log: list[str] = Field(default_factory=list, description="parameters searched in log scale (bounds > 0)")
+    diagonal_decoding: bool = Field(
+        True, description="cma: learn each coordinate's scale apart from the covariance (dd-CMA, Akimoto and "
+                          "Hansen 2020); false: plain CMA-ES, as the paper-fidelity search ran"
+    )
 
 
 class MetricGoal(sc._Strict):

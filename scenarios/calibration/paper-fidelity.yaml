@@ -43,6 +43,8 @@ optimizer:
   evaluations: 600
   seed: 1
   log: [sensing.L, sensing.w_f, bench.sigma0, bench.v_st]
+  diagonal_decoding: false           # plain CMA-ES, as the search that found scenarios/paper/_base.yaml ran:
+                                     # the same path through the cache, so a rerun resumes it
   start:                             # the first reproduction's bench, where the search began
     bench.phi_scale: 1.15
     bench.psi_scale: 0.95

@@ -425,3 +425,10 @@ def test_intervals_at_a_point_inside_every_band(m):
     x = cb.start_point(cal)
     found = cb.intervals(space, x, np.zeros(m), np.zeros((m, len(space.keys))))
     assert found == dict.fromkeys(space.keys, "not identifiable")
+
+
+def test_plain_cma_is_a_choice_and_the_fidelity_search_ran_it():
+    cal, _ = load_calibration(ROOT / "scenarios" / "calibration" / "paper-fidelity.yaml")
+    assert cal.optimizer.diagonal_decoding is False  # the path that found scenarios/paper/_base.yaml
+    synthetic, _ = load_calibration(ROOT / "scenarios" / "calibration" / "synthetic.yaml")
+    assert synthetic.optimizer.diagonal_decoding is True  # the default

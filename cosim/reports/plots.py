@@ -22,6 +22,7 @@ Files, in ``output.figure_format`` (png, svg or pdf), each written atomically:
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import threading
@@ -202,14 +203,31 @@ LEFT, RIGHT, TOP, BOTTOM, GAP = 0.85, 0.15, 0.4, 0.85, 0.12
 def _figure(rows: int, height: float) -> tuple[Figure, list]:
     """A figure of ``rows`` axes of ``height`` inches sharing the time axis.
 
-    A bare Figure (not pyplot's: no figure manager to keep; savefig picks the format's canvas),
-    with fixed margins: constrained layout, which measures every text before drawing it, about
-    doubled a figure's time.
+    Within :func:`_sheets`, a shape already drawn comes back as that figure, cleared of the last
+    one's data: its axes and ticks are built once and the tick labels measured once, about a
+    fifth of a figure's time.
     """
+    shapes = getattr(_SHEETS, "by_shape", None)
+    if shapes is not None and (rows, height) in shapes:
+        fig, axes = shapes[rows, height]
+        _clear(fig, axes)
+        return fig, axes
+    fig, axes = _new_figure(rows, height)
+    if shapes is not None:
+        shapes[rows, height] = fig, axes
+    return fig, axes
+
+
+def _new_figure(rows: int, height: float) -> tuple[Figure, list]:
+    """A bare Figure (not pyplot's: no figure manager to keep), with fixed margins: constrained
+    layout, which measures every text before drawing it, about doubled a figure's time.
+    """
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
     total = TOP + BOTTOM + rows * height + (rows - 1) * GAP
-    fig = Figure(figsize=(WIDTH_IN, total))
+    fig = Figure(figsize=(WIDTH_IN, total), dpi=DPI)
+    FigureCanvasAgg(fig)  # PNG saves then reuse one renderer, and the text measures it caches
     fig.subplots_adjust(left=LEFT / WIDTH_IN, right=1 - RIGHT / WIDTH_IN, top=1 - TOP / total,
                         bottom=BOTTOM / total, hspace=GAP / height)
     axes = fig.subplots(rows, 1, sharex=True, squeeze=False)[:, 0]
@@ -222,6 +240,31 @@ def _figure(rows: int, height: float) -> tuple[Figure, list]:
     axes[-1].set_xlabel("time t (s)")
     axes[-1].xaxis.set_label_coords(0.5, -0.3 / height)
     return fig, list(axes)
+
+
+def _clear(fig: Figure, axes: list) -> None:
+    """Remove what the last figure drew on this one (data, texts, legend); keep axes and ticks."""
+    for artist in [*fig.legends, *fig.texts]:
+        artist.remove()
+    for ax in axes:
+        for artist in [*ax.lines, *ax.collections, *ax.texts]:
+            artist.remove()
+        ax.relim()  # no data left: the next figure's data set the limits
+        ax.set_autoscaley_on(True)
+
+
+#: The figures of one :func:`paper_figures` call in this thread, by shape (see :func:`_figure`).
+_SHEETS = threading.local()
+
+
+@contextlib.contextmanager
+def _sheets():
+    """Reuse a figure for each shape drawn again within (see :func:`_figure`); forget them after."""
+    _SHEETS.by_shape = {}
+    try:
+        yield
+    finally:
+        _SHEETS.by_shape = None
 
 
 def _band(ax, env: Envelope, signal: str, scale: float, color: str, fmt: str, steps: bool = False) -> None:
@@ -257,7 +300,8 @@ def _patch(color: str):
 
 
 def _titles(fig: Figure, what: str, data: FigureData) -> None:
-    fig.suptitle(f"{what}, {data.title}", fontsize=11, y=1 - 0.08 / fig.get_figheight(), va="top")
+    # a text as suptitle draws it: a figure reused for the next one then removes all its texts
+    fig.text(0.5, 1 - 0.08 / fig.get_figheight(), f"{what}, {data.title}", ha="center", va="top", fontsize=11)
     fig.text(0.995, 0.005, f"scenario {data.scenario}", ha="right", va="bottom", fontsize=7, color="0.45")
 
 
@@ -307,9 +351,9 @@ def _single(data: FigureData, out: Path, fmt: str, name: str, key: str, what: st
 
 def _zoom(data: FigureData, out: Path, fmt: str) -> Path:
     fig, (ax,) = _figure(1, 2.9)
+    ax.set_xlim(*ZOOM)
     if _has_alpha(data.zoom):
         _band(ax, data.zoom, "alpha", 1.0, MEASURED, fmt, steps=True)
-        ax.set_xlim(*ZOOM)
     else:
         why = ("the run ends before 22.5 s" if not data.zoom_planned or not data.zoom.filled.any()
                else f"the {data.title} has no exponent alpha")
@@ -375,8 +419,9 @@ def _fork_second_half(data: FigureData, out: Path, fmt: str) -> int | None:
     try:
         signal.signal(signal.SIGINT, signal.SIG_IGN)
         signal.signal(signal.SIGTERM, signal.SIG_DFL)
-        for name in SECOND_HALF:
-            FIGURES[name](data, out, fmt)
+        with _sheets():
+            for name in SECOND_HALF:
+                FIGURES[name](data, out, fmt)
         code = 0
     finally:
         os._exit(code)
@@ -398,17 +443,18 @@ def paper_figures(data: FigureData, out: Path, fmt: str = "png") -> list[Path]:
             thread.join()  # its import is done (the line above waited for it): let it end
     child = _fork_second_half(data, out, fmt)
     mine = [name for name in FIGURES if child is None or name not in SECOND_HALF]
-    try:
-        files = {name: FIGURES[name](data, out, fmt) for name in mine}
-    except BaseException:
+    with _sheets():
+        try:
+            files = {name: FIGURES[name](data, out, fmt) for name in mine}
+        except BaseException:
+            if child is not None:
+                _stop(child, out)
+            raise
         if child is not None:
-            _stop(child, out)
-        raise
-    if child is not None:
-        _, status = os.waitpid(child, 0)
-        if os.waitstatus_to_exitcode(status) != 0:  # draw them here, to raise the child's error
-            files.update({name: FIGURES[name](data, out, fmt) for name in SECOND_HALF})
-        files.update({name: out / f"{name}.{fmt}" for name in SECOND_HALF})
+            _, status = os.waitpid(child, 0)
+            if os.waitstatus_to_exitcode(status) != 0:  # draw them here, to raise the child's error
+                files.update({name: FIGURES[name](data, out, fmt) for name in SECOND_HALF})
+            files.update({name: out / f"{name}.{fmt}" for name in SECOND_HALF})
     return [files[name] for name in FIGURES]
 
 

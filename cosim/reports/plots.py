@@ -70,8 +70,9 @@ IMPORT_THREAD = "cosim-import-matplotlib"
 def import_matplotlib() -> None:
     """Import what the figures draw with, on the Agg backend (no display needed).
 
-    It takes about a second on this project's machine: :meth:`FigureData.for_scenario` starts
-    it on a thread, so that it overlaps the run, whose loop runs in C without the GIL.
+    It takes about a second on this project's machine: :meth:`FigureData.for_scenario` and the
+    sweeps start it on a thread, so that it overlaps the runs (a loop in C without the GIL, or
+    the client waiting for its workers).
     The drawing functions import the same modules where they use them, which waits for an import
     still under way (Python's import lock) and costs a dictionary look-up afterwards.
     """
@@ -81,6 +82,11 @@ def import_matplotlib() -> None:
     import matplotlib.backends.backend_agg
     import matplotlib.figure
     import matplotlib.legend
+
+
+def import_matplotlib_meanwhile() -> None:
+    """Start :func:`import_matplotlib` on a daemon thread, to overlap what comes before the figures."""
+    threading.Thread(target=import_matplotlib, name=IMPORT_THREAD, daemon=True).start()
 
 
 class Envelope:
@@ -160,7 +166,7 @@ class FigureData:
         n, step = scenario.n_steps, scenario.step
         kind = scenario.controller.type
         k0, k1 = _window(*ZOOM, step, n)
-        threading.Thread(target=import_matplotlib, name=IMPORT_THREAD, daemon=True).start()
+        import_matplotlib_meanwhile()
         return cls(
             title=LAW_NAMES.get(kind, f"controller {kind}"),
             scenario=scenario.name,

@@ -4,9 +4,13 @@ of a run drawn from the reduced data rather than from the trace."""
 from __future__ import annotations
 
 import itertools
+import json
 import os
+import subprocess
+import sys
 import threading
 from functools import partial
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -17,6 +21,8 @@ from cosim.reports.plots import Envelope, FigureData
 
 from .mock import PDController, mock_bench
 from .test_master import small_scenario
+
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def column_slices(n: int, columns: int) -> list[slice]:
@@ -149,14 +155,36 @@ def test_a_run_too_short_for_the_zoom_says_so_in_fig6(tmp_path):
         plots.paper_figures(data, tmp_path, "jpg")
 
 
-@pytest.fixture
-def reduced():
+def reduced_data() -> FigureData:
     """The reduced data of a 2 s run (every signal a sine), without running anything."""
     scen = small_scenario(duration=2.0)
     data = FigureData.for_scenario(scen)
     t = np.arange(scen.n_steps) * scen.step
     data.run.add(0, {s: np.sin(t) if s != "time" else t for s in plots.RUN_SIGNALS})
     return data
+
+
+@pytest.fixture
+def reduced():
+    return reduced_data()
+
+
+def test_figures_drawn_on_one_reused_figure_are_those_drawn_each_alone(tmp_path, reduced):
+    from PIL import Image
+
+    # a fixed y range (the zoom's) between two autoscaled ones, and ranges of every size
+    names = ["fig3_position", "fig6_alpha_zoom", "chambers", "fig5_command"]
+    alone, reused = tmp_path / "alone", tmp_path / "reused"
+    alone.mkdir()
+    reused.mkdir()
+    for name in names:
+        plots.FIGURES[name](reduced, alone, "png")
+    with plots._sheets():
+        for name in names:
+            plots.FIGURES[name](reduced, reused, "png")
+    for name in names:
+        a, b = (np.asarray(Image.open(folder / f"{name}.png")) for folder in (alone, reused))
+        assert a.shape == b.shape and np.array_equal(a, b), name
 
 
 def stub(data, out, fmt, name="stub"):
@@ -166,8 +194,22 @@ def stub(data, out, fmt, name="stub"):
     return path
 
 
-def test_a_forked_child_draws_half_the_figures_and_the_files_are_whole(tmp_path, reduced, monkeypatch):
-    forks = []
+def in_a_new_interpreter(check: str, folder: Path) -> dict:
+    """What ``check`` (a function of this module) reports, run in a new interpreter on ``folder``.
+
+    The figures fork only where no other thread is alive, which this process need not be (a Dask
+    cluster started by an earlier test leaves a thread behind): the fork is proven in a new one.
+    """
+    code = f"import json, sys; from tests.cosim.test_plots import {check}; print(json.dumps({check}(sys.argv[1])))"
+    proc = subprocess.run([sys.executable, "-c", code, str(folder)], capture_output=True, text=True, timeout=600,
+                          cwd=ROOT)
+    assert proc.returncode == 0, proc.stderr
+    return json.loads(proc.stdout.splitlines()[-1])
+
+
+def counting_forks() -> list[int]:
+    """Make ``os.fork`` note each child's pid (in a process of its own: nothing to undo)."""
+    forks: list[int] = []
     fork = os.fork
 
     def counting_fork():
@@ -176,12 +218,29 @@ def test_a_forked_child_draws_half_the_figures_and_the_files_are_whole(tmp_path,
             forks.append(pid)
         return pid
 
-    monkeypatch.setattr(os, "fork", counting_fork)
-    files = plots.paper_figures(reduced, tmp_path, "pdf")
-    assert len(forks) == 1 and [p.stem for p in files] == list(plots.FIGURES)
-    assert all(p.suffix == ".pdf" and p.read_bytes()[:4] == b"%PDF" for p in files)
-    with pytest.raises(ChildProcessError):
-        os.waitpid(forks[0], 0)  # reaped
+    os.fork = counting_fork
+    return forks
+
+
+def reaped(pid: int) -> bool:
+    try:
+        os.waitpid(pid, os.WNOHANG)
+    except ChildProcessError:
+        return True
+    return False
+
+
+def forked_drawing(folder: str) -> dict:
+    forks = counting_forks()
+    files = plots.paper_figures(reduced_data(), Path(folder), "pdf")
+    return {"forks": len(forks), "reaped": all(map(reaped, forks)), "files": [p.name for p in files]}
+
+
+def test_a_forked_child_draws_half_the_figures_and_the_files_are_whole(tmp_path):
+    report = in_a_new_interpreter("forked_drawing", tmp_path)
+    assert report["forks"] == 1 and report["reaped"]
+    assert report["files"] == [f"{name}.pdf" for name in plots.FIGURES]
+    assert all((tmp_path / name).read_bytes()[:4] == b"%PDF" for name in report["files"])
     assert not list(tmp_path.glob(".*.part"))
 
 
@@ -204,28 +263,41 @@ def test_with_another_thread_alive_the_figures_are_drawn_without_forking(tmp_pat
     assert [p.name for p in files] == [f"{name}.svg" for name in plots.FIGURES]
 
 
-def test_a_figure_failing_in_the_child_raises_its_error_in_the_parent(tmp_path, reduced, monkeypatch):
-    stub_all(monkeypatch)
+def stub_figures(**broken) -> None:
+    """Every figure a stub, but those given, each replaced by a function raising the exception given."""
+    def raising(exc, data, out, fmt):
+        raise exc
 
-    def broken(data, out, fmt):
-        raise RuntimeError("the overview cannot be drawn")
-
-    monkeypatch.setitem(plots.FIGURES, "fig7_overview", broken)
-    with pytest.raises(RuntimeError, match="the overview cannot be drawn"):
-        plots.paper_figures(reduced, tmp_path)
+    for name in plots.FIGURES:
+        plots.FIGURES[name] = partial(raising, broken[name]) if name in broken else partial(stub, name=name)
 
 
-def test_ctrl_c_in_the_parent_stops_the_child_and_leaves_no_temporary_file(tmp_path, reduced, monkeypatch):
-    forks = []
-    fork = os.fork
-    monkeypatch.setattr(os, "fork", lambda: forks.append(fork()) or forks[-1])
+def failing_child(folder: str) -> dict:
+    forks = counting_forks()
+    stub_figures(fig7_overview=RuntimeError("the overview cannot be drawn"))
+    try:
+        plots.paper_figures(reduced_data(), Path(folder))
+    except RuntimeError as exc:
+        return {"forks": len(forks), "reaped": all(map(reaped, forks)), "error": str(exc)}
+    return {"forks": len(forks), "error": None}
 
-    def interrupted(data, out, fmt):
-        raise KeyboardInterrupt
 
-    monkeypatch.setitem(plots.FIGURES, "fig2_F_ext", interrupted)  # the parent's first figure
-    with pytest.raises(KeyboardInterrupt):
-        plots.paper_figures(reduced, tmp_path)
-    with pytest.raises(ChildProcessError):
-        os.waitpid(forks[0], 0)  # stopped and reaped
+def test_a_figure_failing_in_the_child_raises_its_error_in_the_parent(tmp_path):
+    report = in_a_new_interpreter("failing_child", tmp_path)
+    assert report == {"forks": 1, "reaped": True, "error": "the overview cannot be drawn"}
+
+
+def interrupted_parent(folder: str) -> dict:
+    forks = counting_forks()
+    stub_figures(fig2_F_ext=KeyboardInterrupt())  # the parent's first figure
+    try:
+        plots.paper_figures(reduced_data(), Path(folder))
+    except KeyboardInterrupt:
+        return {"forks": len(forks), "reaped": all(map(reaped, forks)), "interrupted": True}
+    return {"forks": len(forks), "interrupted": False}
+
+
+def test_ctrl_c_in_the_parent_stops_the_child_and_leaves_no_temporary_file(tmp_path):
+    report = in_a_new_interpreter("interrupted_parent", tmp_path)
+    assert report == {"forks": 1, "reaped": True, "interrupted": True}
     assert not list(tmp_path.glob(".*.part"))

@@ -40,7 +40,11 @@ LIBCOSIM_ORDER = ["bench", "controller", "load_pid", "reference"]
 
 
 def scenario(name: str = "switching", duration: float = 0.4, **changes) -> sc.Scenario:
+    """A paper scenario with noise-free sensors: the controller FMU draws its noise from its own
+    generator (xoshiro256**), the native run from NumPy's, so only noise-free runs are compared bit
+    for bit; the noise itself is tested on its own (``test_noise_is_drawn_from_the_seed``)."""
     data = sc.load(ROOT / "scenarios" / "paper" / f"{name}.yaml").resolved()
+    data["sensing"] = {**data["sensing"], "y_noise": 0.0, "y_quant": 0.0, "p_noise": 0.0}
     for key, value in changes.items():
         data[key] = {**data[key], **value} if isinstance(value, dict) else value
     return sc.from_data({**data, "duration": duration}, source="test")

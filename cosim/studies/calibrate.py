@@ -658,10 +658,17 @@ def _search(cal: Calibration, problem: dict[str, Any], out: Path, space: _Space,
 
 def calibrated_fragment(result: CalibrationResult) -> str:
     """``calibrated.yaml``: the known and the identified values, as a scenario's ``bench:`` (and
-    ``sensing:``) for a scenario to ``extends:``."""
+    ``sensing:``) for a scenario to ``extends:``; in trace mode every bench value (the FMU's defaults
+    for those not given), so that the scenario extending it runs the bench the trace was fitted with."""
     cal = result.calibration
-    names = {v: k for k, v in ph.FLOW_MODELS.items()}
-    bench = {k: (names[int(v)] if k == "flow_model" else v) for k, v in cal.bench.items()}
+    known = dict(cal.bench)
+    if cal.trace is not None:
+        # the whole bench the trace was fitted with, the FMU's defaults included: over a scenario
+        # whose bench differs (another friction model, another temperature) it is still that bench
+        known = {name: row.start for name, row in sc.BENCH_ROWS.items()
+                 if not name.endswith("_start")} | known
+    named = {key: {v: k for k, v in values.items()} for key, values in sc._NAMED.items()}
+    bench = {k: (named[k][int(v)] if k in named and not isinstance(v, str) else v) for k, v in known.items()}
     fragment = sc._merge({"bench": bench}, nest(result.values or result.parameters))
     what = f"the trace {cal.trace}" if cal.trace is not None else "the target metrics"
     head = (f"# Identified by `cosim calibrate` ({cal.optimizer.method}, {result.status}, loss {result.loss:.6g})\n"

@@ -254,9 +254,9 @@ def test_metrics_mode_finds_the_friction_of_a_target_error(tmp_path):
     linear = ROOT / "scenarios" / "paper" / "linear.yaml"
     data = sc.load(linear).resolved() | {"duration": 0.4, "output": {"trace": False, "plots": False}}
     data["sensing"] = {**data["sensing"], "mode": "ideal"}
-    data["bench"] = {**data["bench"], "F_c": 30.0}
+    data["bench"] = {**data["bench"], "F_c": 30.0, "friction_model": "tanh"}  # Coulomb friction, no stiction
     error = run_scenario(sc.from_data(data)).metrics["mean_abs_error"]
-    body = {"name": "metrics", "parameters": {"bench.F_c": [0.0, 150.0]},
+    body = {"name": "metrics", "parameters": {"bench.F_c": [0.0, 150.0]}, "bench": {"friction_model": "tanh"},
             "targets": [{"scenario": str(linear), "overrides": {"duration": 0.4, "sensing.mode": "ideal"},
                          "metrics": {"mean_abs_error": {"target": error},
                                      "std_u": {"band": [0.0, 100.0], "weight": 0.5}}}],
@@ -299,6 +299,8 @@ def write_metrics_calibration(folder: Path, **change) -> Path:
             "targets": [{"name": "a", "scenario": linear, "overrides": {"duration": 0.2}},
                         {"name": "b", "scenario": linear, "overrides": {"duration": 0.2, "controller.k1": 2000.0}}],
             "relations": [{"expression": "a.energy / b.energy", "band": [0.0, 0.5]}],
+            # tanh friction: the paper bench's LuGre ties F_s to F_c, which this search moves alone
+            "bench": {"friction_model": "tanh"},
             "parameters": {"bench.F_c": [0.0, 150.0], "sensing.L": [1e3, 1e5]},
             "choices": {"controller.delay_samples": [0, 1]},
             "optimizer": {"method": "cma", "evaluations": 12, "log": ["sensing.L"]}}
@@ -372,7 +374,7 @@ def lugre_calibration(folder: Path) -> Path:
     """F_s searched as a factor of F_c (``relative:``), on a LuGre bench, in two short runs."""
     return write_metrics_calibration(
         folder, parameters={"bench.F_c": [10.0, 100.0], "bench.F_s": [1.0, 2.0], "sensing.L": [1e2, 1e6]},
-        relative={"bench.F_s": "bench.F_c"}, choices={"sensing.order": [2, 3]},
+        relative={"bench.F_s": "bench.F_c"}, choices={"sensing.order": [2, 3]}, bench={},
         targets=[{"name": n, "scenario": str(ROOT / "scenarios" / "paper" / "linear.yaml"),
                   "overrides": {"duration": 0.2, "bench.friction_model": "lugre", **extra}}
                  for n, extra in (("a", {}), ("b", {"controller.k1": 2000.0}))],

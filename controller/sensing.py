@@ -23,6 +23,7 @@ What the bench gives at each sample (its true ``y, v, a, p_P, p_N``) becomes wha
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import Any
 
@@ -207,8 +208,16 @@ def _unrolled_update(d: LevantDifferentiator) -> Any:
     namespace |= {f"c{j}": c for j, c in enumerate(d.coefficients)}
     namespace |= {f"p{j}": p for j, p in enumerate(d.exponents)}
     namespace |= {f"t{m}": t for m, t in enumerate(d.taylor_terms)}
-    exec("\n".join(lines), namespace)  # the source holds only names and integers built above
+    exec(_compiled("\n".join(lines)), namespace)
     return namespace["update"]
+
+
+@functools.lru_cache(maxsize=64)
+def _compiled(source: str) -> Any:
+    """The code of an unrolled update, compiled once per process: the source holds only names and
+    integers (the configuration's numbers come in the namespace), so one code serves every
+    differentiator of that order and filtering order (compiling it cost a run about 1 ms)."""
+    return compile(source, "<unrolled Levant update>", "exec")
 
 
 class StateVariableFilter:

@@ -441,7 +441,10 @@ class Scenario(_Strict):
         return data
 
     def to_yaml(self) -> str:
-        return yaml.safe_dump(self.resolved(), sort_keys=False)
+        """The resolved scenario as YAML (``scenario.yaml``): ``yaml.safe_dump``'s text, written by
+        libyaml's emitter when PyYAML has it (the same text, about 8x faster than the Python one:
+        a sweep's worker writes one a run)."""
+        return yaml.dump(self.resolved(), Dumper=SAFE_DUMPER, sort_keys=False)
 
 
 # ------------------------------------------------------------------------------------------
@@ -449,6 +452,7 @@ class Scenario(_Strict):
 # ------------------------------------------------------------------------------------------
 
 Where = dict[tuple[str, ...], tuple[str, int]]
+SAFE_DUMPER = getattr(yaml, "CSafeDumper", yaml.SafeDumper)
 
 
 class _Loader(yaml.SafeLoader):

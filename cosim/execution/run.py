@@ -240,8 +240,13 @@ def _atomic_write(path: Path, text: str | bytes) -> None:
             tmp.write_text(text, encoding="utf-8")
 
 
+def metrics_text(metrics: dict[str, Any]) -> str:
+    """``metrics.json``'s text."""
+    return json.dumps(metrics, indent=2, allow_nan=False) + "\n"
+
+
 def _write_metrics(out: Path, metrics: dict[str, Any]) -> None:
-    _atomic_write(out / "metrics.json", json.dumps(metrics, indent=2, allow_nan=False) + "\n")
+    _atomic_write(out / "metrics.json", metrics_text(metrics))
 
 
 @contextlib.contextmanager
@@ -322,9 +327,10 @@ def run_scenario(
     """Run ``scenario``; write its results into ``out_dir`` when given (see the module doc).
 
     ``keep_trace``: keep the recorded trace in memory (``RunResult.trace``) as well as on disk
-    (the default). With ``keep_trace=False`` and an output folder, the trace only streams to
-    the trace file: memory stays flat in the run length. The figures never need the trace: they
-    are drawn from envelopes reduced while the run streams.
+    (the default). With ``keep_trace=False`` the trace is not kept (``RunResult.trace`` has no
+    rows): it only streams to the trace file, if the run writes one, and memory stays flat in the
+    run length. The figures never need the trace: they are drawn from envelopes reduced while the
+    run streams.
 
     ``timing``: sum the time spent in each part (the compiled controller and each FMU, timed by
     the C kernel, then the recorder and the trace writer) into ``metrics["timings_s"]``; the clock
@@ -354,7 +360,6 @@ def _run(scenario: Scenario, out: Path | None, stop: StopSignals, *, slaves, con
     fmt = scenario.output.format
     trace_name = TRACE_FILES[fmt]
     draw = plots if plots is not None else scenario.output.plots
-    keep_trace = keep_trace is not False or out is None
     figures = None
     if draw and out is not None:
         from ..reports.plots import FigureData
@@ -477,6 +482,19 @@ def _run(scenario: Scenario, out: Path | None, stop: StopSignals, *, slaves, con
             metrics["plot_error"] = f"{type(exc).__name__}: {exc}"
         _finish(result, out)
     return result
+
+
+def folder_files(result: RunResult) -> dict[str, bytes]:
+    """The files a run into a folder would have written, for a run made without one
+    (``out_dir=None``) whose scenario writes no trace and draws no figures: ``scenario.yaml`` and
+    ``metrics.json``, the same bytes (``metrics["files"]`` set as :func:`_finish` sets it)."""
+    output = result.scenario.output
+    if output.trace or output.plots:
+        raise ValueError(f"{result.scenario.name}: a run with a trace file or figures needs its folder")
+    names = ["scenario.yaml", "metrics.json"]
+    result.metrics["files"] = names
+    return dict(zip(names, (result.scenario.to_yaml().encode(), metrics_text(result.metrics).encode()),
+                    strict=True))
 
 
 def _finish(result: RunResult, out: Path) -> None:

@@ -181,36 +181,47 @@ def _run_one(data: dict[str, Any], want: set[str], folder: Path | None) -> dict[
     import yaml
 
     from .. import scenario as sc
-    from ..execution.run import run_scenario
+    from ..execution.run import folder_files, run_scenario
 
     t0 = time.perf_counter()
     result: dict[str, Any] = {}
     with_pid = data.get("load", {}).get("kind", "none") != "none"
-    with tempfile.TemporaryDirectory(prefix="cosim-run-") as tmp:
-        try:
-            scenario = sc.from_data(data)
-            with_pid = scenario.load.kind != "none"
-            slaves = _slaves(folder, with_pid, scenario)
-            out = tmp if "files" in want else None
-            # the figures are drawn from data reduced as the run streams, never from the trace
-            run = run_scenario(scenario, out, slaves=slaves, keep_trace="trace" in want)
-            result["metrics"] = run.metrics
-            if "trace" in want:
-                result["trace"] = run.trace
-            if run.status != "ok":
-                _discard(folder, with_pid)
-        except Exception as exc:  # one run's failure must not stop the batch
-            _discard(folder, with_pid)
-            result["metrics"] = {"status": "failed", "error": f"{type(exc).__name__}: {exc}", "wall_s": None}
+    try:
+        scenario = sc.from_data(data)
+        with_pid = scenario.load.kind != "none"
+        slaves = _slaves(folder, with_pid, scenario)
+        if "files" in want and (scenario.output.trace or scenario.output.plots):
+            run, result["files"] = _run_in_folder(scenario, slaves, keep_trace="trace" in want)
+        else:  # a sweep's usual run: its two small files made in memory, no folder to write and read back
+            run = run_scenario(scenario, None, slaves=slaves, keep_trace="trace" in want)
             if "files" in want:
-                Path(tmp, "scenario.yaml").write_text(yaml.safe_dump(data, sort_keys=False), encoding="utf-8")
-                Path(tmp, "metrics.json").write_text(json.dumps(result["metrics"], indent=2) + "\n")
+                result["files"] = folder_files(run)
+        result["metrics"] = run.metrics
+        if "trace" in want:
+            result["trace"] = run.trace
+        if run.status != "ok":
+            _discard(folder, with_pid)
+    except Exception as exc:  # one run's failure must not stop the batch
+        _discard(folder, with_pid)
+        result["metrics"] = {"status": "failed", "error": f"{type(exc).__name__}: {exc}", "wall_s": None}
         if "files" in want:
-            # hidden files are the run's own (its folder lock, its disk reserve), not results
-            result["files"] = {p.name: p.read_bytes() for p in sorted(Path(tmp).iterdir())
-                               if p.is_file() and not p.name.startswith(".")}
+            result["files"] = {"metrics.json": (json.dumps(result["metrics"], indent=2) + "\n").encode(),
+                               "scenario.yaml": yaml.safe_dump(data, sort_keys=False).encode()}
     result["total_s"] = time.perf_counter() - t0
     return result
+
+
+def _run_in_folder(scenario, slaves: tuple, keep_trace: bool) -> tuple[Any, dict[str, bytes]]:
+    """A run with a trace file or figures, into a temporary folder; the run and its files as bytes."""
+    from ..execution.run import run_scenario
+
+    with tempfile.TemporaryDirectory(prefix="cosim-run-") as tmp:
+        # the figures are drawn from data reduced as the run streams, never from the trace
+        run = run_scenario(scenario, tmp, slaves=slaves, keep_trace=keep_trace)
+        # hidden files are the run's own (its folder lock, its disk reserve), not results
+        files = {p.name: p.read_bytes() for p in sorted(Path(tmp).iterdir())
+                 if p.is_file() and not p.name.startswith(".")}
+    return run, files
 
 
 def probe(fmus: str | Path | None) -> str:

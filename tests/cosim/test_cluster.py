@@ -101,6 +101,40 @@ def test_an_fmus_messages_reach_its_own_slave_among_namesakes_reused_or_freed(fm
     a.close()
 
 
+def test_a_runs_files_made_on_a_worker_are_those_a_run_into_a_folder_writes(fmu_dir, tmp_path):
+    # without a trace or figures the worker makes the two files in memory; with a trace it runs
+    # into a folder of its own and reads them back
+    plain = scenario_data()
+    traced = {**plain, "output": {**plain["output"], "trace": True}}
+    batch = cluster.run_batch([plain, traced], want=("files",), fmus=str(fmu_dir))
+    for data, result in zip((plain, traced), batch, strict=True):
+        out = tmp_path / str(data["output"]["trace"])
+        alone = run_scenario(sc.from_data(data), out, keep_trace=False)
+        written = {p.name: p.read_bytes() for p in out.iterdir() if not p.name.startswith(".")}
+        assert sorted(result["files"]) == sorted(written) == sorted(alone.metrics["files"])
+        skip = {"wall_s", "real_time_factor"}
+        for name, data_bytes in written.items():
+            if name == "metrics.json":
+                here, there = (json.loads(b) for b in (result["files"][name], data_bytes))
+                assert {k: v for k, v in here.items() if k not in skip} == \
+                       {k: v for k, v in there.items() if k not in skip}
+                assert result["files"][name] == run_path_metrics(here, there)
+            else:
+                assert result["files"][name] == data_bytes, name
+        assert alone.trace["time"].size == 0  # keep_trace=False: the trace only went to its file
+    assert sorted(batch[0]["files"]) == ["metrics.json", "scenario.yaml"]
+    metrics_only = run_scenario(sc.from_data(plain), keep_trace=False)  # no folder: metrics, no rows
+    assert metrics_only.trace["time"].size == 0 and metrics_only.metrics["energy"] == alone.metrics["energy"]
+
+
+def run_path_metrics(here: dict, there: dict) -> bytes:
+    """``there``'s metrics.json text with ``here``'s timings: the bytes a worker must have sent."""
+    from cosim.execution.run import metrics_text
+
+    return metrics_text({k: here[k] if k in ("wall_s", "real_time_factor") else v
+                         for k, v in there.items()}).encode()
+
+
 def test_the_slaves_are_instantiated_once_per_thread_and_reset_between_runs(fmu_dir):
     a = scenario_data(0.1)
     cluster.run_batch([a], fmus=str(fmu_dir))

@@ -24,6 +24,7 @@ def test_every_shipped_scenario_is_valid_and_its_resolved_form_reruns_the_same(p
     again = write(tmp_path, "resolved.yaml", s.to_yaml())
     assert sc.load(again).resolved() == s.resolved()
     assert None not in s.resolved()["controller"].values()  # every gain that applies is explicit
+    assert s.to_yaml() == yaml.safe_dump(s.resolved(), sort_keys=False)  # libyaml's text is Python's
 
 
 @pytest.mark.parametrize(

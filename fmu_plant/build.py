@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import ctypes
 import fcntl
+import functools
 import hashlib
 import logging
 import os
@@ -96,7 +97,10 @@ def find_compiler() -> str:
     )
 
 
+@functools.lru_cache(maxsize=8)
 def compiler_version(cc: str) -> str:
+    """The first line of ``cc --version`` (run once per process and compiler: every FMU's and C
+    library's content hash asks for it)."""
     out = subprocess.run([*cc.split(), "--version"], capture_output=True, text=True, check=False)
     return out.stdout.splitlines()[0] if out.stdout else cc
 
@@ -124,16 +128,20 @@ def source_files(model_id: str) -> list[Path]:
     ]
 
 
+@functools.lru_cache(maxsize=1)
+def _distribution() -> tuple[str, str]:
+    """The installed package's version and license (its metadata parsed once per process)."""
+    info = metadata.metadata(DISTRIBUTION)
+    return info["Version"], info.get("License-Expression") or info.get("License") or ""
+
+
 def provenance(model_id: str) -> codegen.Provenance:
     """Version, author, license and generation date of the FMU ``model_id`` (see the module doc)."""
-    info = metadata.metadata(DISTRIBUTION)
+    version, license = _distribution()
     epoch = os.environ.get("SOURCE_DATE_EPOCH")
     seconds = int(epoch) if epoch else max(int(f.stat().st_mtime) for f in source_files(model_id))
     date = datetime.fromtimestamp(seconds, UTC).strftime("%Y-%m-%dT%H:%M:%SZ")
-    return codegen.Provenance(
-        version=metadata.version(DISTRIBUTION), author=AUTHOR,
-        license=info.get("License-Expression") or info.get("License") or "", generation_date=date,
-    )
+    return codegen.Provenance(version=version, author=AUTHOR, license=license, generation_date=date)
 
 
 def content_hash(model_id: str, cc: str) -> str:

@@ -27,9 +27,10 @@ worker probe that it can run them (:func:`probe`: import, FMUs loaded, C kernel 
 raises :class:`ClusterError` (one line) when the scheduler cannot be reached or has no worker in
 time; when no worker can serve, the pool's :attr:`Pool.unable` says why, in one line, and
 :meth:`Pool.map` fails every run with that reason. :meth:`Pool.map` groups the runs into batches
-(:func:`batches`, sized from their ``n_steps``), one task each, and yields ``(index, result)``;
-a batch whose worker is lost is run again by Dask elsewhere; one that cannot run at all (a worker
-that cannot unpickle it, killed too often) fails its runs with the reason.
+(:func:`batches`, sized from their ``n_steps``, the costliest started first), one task each, and
+yields ``(index, result)``; a batch whose worker is lost is run again by Dask elsewhere; one that
+cannot run at all (a worker that cannot unpickle it, killed too often) fails its runs with the
+reason.
 Other work (a calibration's evaluations) goes through :meth:`Pool.share` and :meth:`Pool.each`.
 
 For the worker side (and the client's in-process mode), :func:`run_batch` runs scenarios one
@@ -78,6 +79,8 @@ class ClusterError(RuntimeError):
 
 #: digest -> folder of the FMUs installed in this process (by the plugin or :func:`install_fmus`)
 _INSTALLED: dict[str, Path] = {}
+#: digest -> this process's answer to :func:`probe` for those FMUs, once it passed
+_PROBED: dict[str, str] = {}
 _local = threading.local()
 
 
@@ -227,12 +230,17 @@ def _run_in_folder(scenario, slaves: tuple, keep_trace: bool) -> tuple[Any, dict
 def probe(fmus: str | Path | None) -> str:
     """What a worker says when asked whether it can run the bench: loads both FMUs (instantiate,
     initialise, free), the C stepping kernel and the compiled controller (compiled here the first
-    time); returns ``host pid``. Raises what stops it."""
+    time); returns ``host pid``. Raises what stops it.
+
+    FMUs installed by digest are content-addressed: a process that passed the probe for a digest
+    answers at once the next time (a second sweep on a warm cluster), without loading them again."""
     from controller.native import library as controller_library
 
     from ..execution.native import library
     from ..execution.slaves import DirectFMUSlave
 
+    if isinstance(fmus, str) and fmus in _PROBED:
+        return _PROBED[fmus]
     folder = fmu_folder(fmus)
     if folder is None:
         from fmu_plant.build import build_all
@@ -246,7 +254,10 @@ def probe(fmus: str | Path | None) -> str:
             slave.close()
     library()
     controller_library()
-    return f"{socket.gethostname()} {os.getpid()}"
+    answer = f"{socket.gethostname()} {os.getpid()}"
+    if isinstance(fmus, str) and fmus in _INSTALLED:
+        _PROBED[fmus] = answer
+    return answer
 
 
 # ------------------------------------------------------------------------------------------
@@ -261,7 +272,12 @@ def n_steps(data: dict[str, Any]) -> int:
 
 def batches(costs: Sequence[int], workers: int, max_steps: int = MAX_BATCH_STEPS) -> list[list[int]]:
     """Consecutive runs grouped into batches: about :data:`BATCHES_PER_WORKER` per worker, none
-    above ``max_steps`` unless one run alone is; returns the runs' indices per batch."""
+    above ``max_steps`` unless one run alone is; returns the runs' indices per batch, the
+    costliest batch first (equal ones in order).
+
+    :meth:`Pool.map` gives them Dask priorities in this order, so the longest batches start
+    first and the last to finish are short ones: the idle time at the end of a map (its tail) is
+    about the cost of a short batch, not of the longest (longest processing time first)."""
     target = min(max_steps, math.ceil(sum(costs) / max(1, workers * BATCHES_PER_WORKER)))
     groups: list[list[int]] = []
     load = 0
@@ -272,7 +288,7 @@ def batches(costs: Sequence[int], workers: int, max_steps: int = MAX_BATCH_STEPS
         else:
             groups.append([i])
             load = cost
-    return groups
+    return sorted(groups, key=lambda group: -sum(costs[i] for i in group))
 
 
 def reason(exc: BaseException) -> str:
@@ -340,7 +356,7 @@ class Pool:
                     results.append({"status": "failed", "error": reason(exc)})
             return results
         finally:
-            self.client.cancel(futures)
+            _cancel_pending(self.client, futures)
 
     def map(self, scenarios: Sequence[dict[str, Any]], want: Sequence[str] = ("metrics",)
             ) -> Iterator[tuple[int, dict[str, Any]]]:
@@ -356,11 +372,11 @@ class Pool:
         # workers that failed the probe get no batch; otherwise any worker, newcomers included
         where = {"workers": list(self.serving)} if self.refused else {}
         futures = {}
-        for group in groups:
+        for rank, group in enumerate(groups):
             batch = [scenarios[i] for i in group]
             key = f"cosim-batch-{hashlib.sha256(repr(batch).encode()).hexdigest()[:16]}-{len(futures)}"
             futures[self.client.submit(run_batch, batch, tuple(want), self.digest, key=key, pure=False,
-                                       **where)] = group
+                                       priority=len(groups) - rank, **where)] = group
         try:
             for future in as_completed(futures):
                 group = futures[future]
@@ -370,7 +386,15 @@ class Pool:
                     results = [failed(reason(exc))] * len(group)
                 yield from zip(group, results)
         finally:
-            self.client.cancel(list(futures))
+            _cancel_pending(self.client, futures)
+
+
+def _cancel_pending(client, futures) -> None:
+    """Cancel the futures not done (a loop left early); the done ones are only let go: a cancel
+    is a round trip to the scheduler, and a future dropped is released without one."""
+    pending = [future for future in futures if not future.done()]
+    if pending:
+        client.cancel(pending)
 
 
 @contextlib.contextmanager

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 import os
 import shutil
 import signal
@@ -145,12 +146,59 @@ def test_the_slaves_are_instantiated_once_per_thread_and_reset_between_runs(fmu_
     assert (bench._fmu, pid._fmu) == instances
 
 
-def test_batches_follow_the_runs_cost():
+def test_a_worker_that_passed_the_probe_for_installed_fmus_answers_at_once_and_a_refusal_is_not_kept(
+        fmu_dir, tmp_path, monkeypatch):
+    from cosim.execution import slaves
+
+    monkeypatch.setattr(cluster, "_INSTALLED", {})
+    monkeypatch.setattr(cluster, "_PROBED", {})
+    good = cluster.FMUBundle.from_folder(fmu_dir)
+    cluster.install_fmus(good, tmp_path)
+    answer = cluster.probe(good.digest)
+    assert answer.endswith(f" {os.getpid()}")
+
+    def no_more_loading(*args, **kwargs):
+        raise AssertionError("the FMUs were loaded again")
+
+    with monkeypatch.context() as m:
+        m.setattr(slaves.DirectFMUSlave, "__init__", no_more_loading)
+        assert cluster.probe(good.digest) == answer
+        with pytest.raises(AssertionError, match="loaded again"):  # a folder is not content-addressed
+            cluster.probe(str(fmu_dir))
+    broken = cluster.FMUBundle({f"{name}.fmu": b"not a zip" for name in cluster.FMU_IDS})
+    cluster.install_fmus(broken, tmp_path)
+    for _ in range(2):
+        with pytest.raises(Exception, match="zip"):
+            cluster.probe(broken.digest)
+    assert set(cluster._PROBED) == {good.digest}
+
+
+def test_batches_follow_the_runs_cost_the_costliest_first():
     assert cluster.batches([10] * 16, workers=2) == [[2 * i, 2 * i + 1] for i in range(8)]
     assert cluster.batches([10] * 4, workers=2) == [[0], [1], [2], [3]]
-    assert cluster.batches([100, 1, 1, 1, 100], workers=1) == [[0], [1, 2, 3], [4]]
+    assert cluster.batches([100, 1, 1, 1, 100], workers=1) == [[0], [4], [1, 2, 3]]
     assert cluster.batches([10] * 20, workers=1, max_steps=30) == [[*range(i, min(i + 3, 20))]
                                                                     for i in range(0, 20, 3)]
+    # a sweep over the run length: the long runs start first, the short ones fill the end
+    costs = [1000 * (1 + i % 4) for i in range(16)]
+    groups = cluster.batches(costs, workers=2)
+    loads = [sum(costs[i] for i in group) for group in groups]
+    assert loads == sorted(loads, reverse=True) and sorted(i for g in groups for i in g) == list(range(16))
+    assert max(loads) <= math.ceil(sum(costs) / (2 * cluster.BATCHES_PER_WORKER))
+    # one long run last in the file: started first, it no longer finishes alone at the end
+    costs = [1] * 12 + [8]
+    groups = cluster.batches(costs, workers=2)
+    assert groups[0] == [12]
+    assert makespan(costs, groups, 2) == 11 < makespan(costs, sorted(groups), 2) == 14
+
+
+def makespan(costs: list[int], groups: list[list[int]], workers: int) -> int:
+    """When the last batch ends, each batch going to the first worker free, in order (as
+    :meth:`Pool.map`'s priorities have Dask start them)."""
+    free = [0] * workers
+    for group in groups:
+        free[free.index(min(free))] += sum(costs[i] for i in group)
+    return max(free)
 
 
 def test_run_batch_refuses_an_unknown_want():

@@ -238,7 +238,7 @@ def _hidden_paths(client_dir: Path) -> list[Path]:
     for site_dir in site.getsitepackages():
         for finder in Path(site_dir).glob("__editable___pneumatic_cosim*_finder.py"):
             hidden |= {Path(p).parent for p in _mapping_paths(finder.read_text())}
-    return sorted(hidden)
+    return sorted(p for p in hidden if p.is_dir())  # a folder that is not there is out of sight already
 
 
 def _mapping_paths(finder_source: str) -> list[str]:
@@ -459,3 +459,24 @@ def test_workers_that_cannot_load_the_fmus_are_refused_with_their_reason(dask_cl
         assert pool.workers == 0 and "BadZipFile" in pool.unable and "\n" not in pool.unable
         results = dict(pool.map([scenario_data(0.2)]))
     assert results[0]["metrics"]["status"] == "failed" and results[0]["metrics"]["error"] == pool.unable
+
+
+def test_leaving_a_map_early_cancels_the_batches_not_done_and_lets_the_done_ones_go(dask_cluster):
+    c = dask_cluster
+    c.worker("w1")
+    _wait_for_workers(c.address, 1)
+    scenarios = [scenario_data(0.4, controller__eps_s=0.01 * (i + 1)) for i in range(4)]
+
+    def batch_tasks(pool) -> list[str]:
+        return [k for k in pool.client.run_on_scheduler(lambda dask_scheduler: list(dask_scheduler.tasks))
+                if "cosim-batch" in str(k)]
+
+    with cluster.open_pool(c.address, timeout=30) as pool:
+        results = pool.map(scenarios)
+        index, first = next(results)
+        assert first["metrics"]["status"] == "ok" and len(batch_tasks(pool)) == 4
+        results.close()  # as a Ctrl-C or a break leaves the loop
+        deadline = time.monotonic() + 30
+        while batch_tasks(pool) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert batch_tasks(pool) == []

@@ -9,6 +9,10 @@ printed before and after):
 
 * the ceiling: one ``cosim run`` loop's rate, 1 / the median master loop (``wall_s``) of the
   sweep's runs run one after the other in this process;
+* the machine's own parallel ceiling, without Dask: the sweep's runs as plain ``cosim run`` loops
+  (``run_scenario``, one after the other) in one child process, against the same runs split
+  between two child processes started together (each warmed by a run first): what two cores give
+  two plain loops, against which the 2-worker speed-up of Dask is judged;
 * warm cluster: a ``LocalCluster`` of 1, then 2 single-threaded workers, warmed by one sweep
   (imports, FMUs installed, C kernels compiled), then ``run_sweep(..., scheduler=address)``: the
   runs' part (``SweepResult.wall_s``: pool, probe, batches, files written by the client), and the
@@ -36,6 +40,7 @@ and it stops scaling at the W where the first term meets the smaller of the othe
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import statistics
 import subprocess
@@ -79,6 +84,57 @@ def ceiling(path: Path) -> tuple[float, list[float], int]:
     runs = plan(path)[1]
     walls = [run_scenario(sc.from_data(run.data)).metrics["wall_s"] for run in runs]
     return 1.0 / statistics.median(walls), walls, n_steps(runs[0].data)
+
+
+def loop_child(path: Path, part: int, parts: int) -> None:
+    """In a child process: run every ``parts``-th run of the sweep from ``part`` as ``cosim run``
+    does, one after the other, once the parent says go (after a first run to warm up); print the
+    time they took and their master loops as JSON."""
+    from cosim import scenario as sc
+    from cosim.execution.run import run_scenario
+    from cosim.studies.sweep import plan
+
+    runs = plan(path)[1][part::parts]
+    run_scenario(sc.from_data(runs[0].data))  # imports, FMUs unzipped, C kernels loaded
+    print("ready", flush=True)
+    sys.stdin.readline()
+    t0 = time.perf_counter()
+    loops = [run_scenario(sc.from_data(run.data)).metrics["wall_s"] for run in runs]
+    print(json.dumps({"wall_s": time.perf_counter() - t0, "loops_s": loops}), flush=True)
+
+
+def side_by_side(path: Path, parts: int) -> list[dict]:
+    """The sweep's runs split between ``parts`` child processes (:func:`loop_child`) started
+    together; each child's figures."""
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    children = [subprocess.Popen([sys.executable, __file__, "--loop-child", str(path), str(part), str(parts)],
+                                 stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True, env=env)
+                for part in range(parts)]
+    try:
+        for child in children:
+            assert child.stdout.readline().strip() == "ready", "a loop child did not start"
+        for child in children:
+            child.stdin.write("go\n")
+            child.stdin.flush()
+        figures = [json.loads(child.stdout.readline()) for child in children]
+    finally:
+        for child in children:
+            child.stdin.close()
+            child.wait(timeout=900)
+    assert all(child.returncode == 0 for child in children)
+    return figures
+
+
+def machine_ceiling(path: Path, reps: int) -> dict:
+    """The sweep's runs as plain loops in one process and in two side by side: the medians over
+    ``reps`` of the time for all of them (two processes: the later one to finish) and of the
+    master loops."""
+    alone = [side_by_side(path, 1) for _ in range(reps)]
+    pair = [side_by_side(path, 2) for _ in range(reps)]
+    return {"alone_s": statistics.median(f[0]["wall_s"] for f in alone),
+            "pair_s": statistics.median(max(c["wall_s"] for c in f) for f in pair),
+            "loop_alone_s": statistics.median(x for f in alone for x in f[0]["loops_s"]),
+            "loop_pair_s": statistics.median(x for f in pair for c in f for x in c["loops_s"])}
 
 
 def warm_cluster(path: Path, workers: int, reps: int, tmp: Path) -> dict:
@@ -161,7 +217,12 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--reps", type=int, default=3)
     p.add_argument("--duration", type=float, default=5.0, help="each run's simulated time (s)")
+    p.add_argument("--loop-child", nargs=3, metavar=("SWEEP", "PART", "PARTS"), help=argparse.SUPPRESS)
     args = p.parse_args()
+    if args.loop_child:
+        sweep, part, parts = args.loop_child
+        loop_child(Path(sweep), int(part), int(parts))
+        return
     print(f"before: {load()}")
     with tempfile.TemporaryDirectory(prefix="bench-sweep-") as tmp_name:
         tmp = Path(tmp_name)
@@ -169,6 +230,7 @@ def main() -> None:
         rate, walls, n_steps = ceiling(path)
         print(f"{len(walls)} runs of {args.duration:g} s ({n_steps} steps); ceiling (one cosim run loop): "
               f"{rate:.1f} runs/s (median master loop {statistics.median(walls) * 1e3:.1f} ms)")
+        machine = machine_ceiling(path, args.reps)
         warm = {n: warm_cluster(path, n, args.reps, tmp) for n in (1, 2)}
         cmd = {n: whole_command(path, n, args.reps, tmp) for n in (1, 2)}
         print(f"{'':<34}{'1 worker':>12}{'2 workers':>12}{'speed-up':>10}")
@@ -177,6 +239,13 @@ def main() -> None:
             a, b = warm[1][key], warm[2][key]
             print(f"{label:<34}{a:>11.2f}s{b:>11.2f}s{a / b:>9.2f}x")
         print(f"{'whole command (cosim sweep)':<34}{cmd[1]:>11.2f}s{cmd[2]:>11.2f}s{cmd[1] / cmd[2]:>9.2f}x")
+        machine_x = machine["alone_s"] / machine["pair_s"]
+        dask_x = warm[1]["runs_s"] / warm[2]["runs_s"]
+        print(f"the machine's parallel ceiling (no Dask): the {len(walls)} runs as plain loops take "
+              f"{machine['alone_s']:.2f} s in one process, {machine['pair_s']:.2f} s split between two side by "
+              f"side: {machine_x:.2f}x (master loop {machine['loop_alone_s'] * 1e3:.1f} ms alone, "
+              f"{machine['loop_pair_s'] * 1e3:.1f} ms side by side); Dask's 2-worker speed-up of the runs, "
+              f"{dask_x:.2f}x, is {dask_x / machine_x:.0%} of it")
         for n in (1, 2):
             per_worker = warm[n]["n_runs"] / warm[n]["runs_s"] / n
             print(f"{n} worker(s): {per_worker:.1f} runs/s per worker = {per_worker / rate:.2f} of the ceiling")

@@ -473,7 +473,7 @@ def test_leaving_a_map_early_cancels_the_batches_not_done_and_lets_the_done_ones
 
     with cluster.open_pool(c.address, timeout=30) as pool:
         results = pool.map(scenarios)
-        index, first = next(results)
+        _, first = next(results)
         assert first["metrics"]["status"] == "ok" and len(batch_tasks(pool)) == 4
         results.close()  # as a Ctrl-C or a break leaves the loop
         deadline = time.monotonic() + 30

@@ -82,7 +82,7 @@ def ceiling(path: Path) -> tuple[float, list[float], int]:
     from cosim.studies.sweep import plan
 
     runs = plan(path)[1]
-    walls = [run_scenario(sc.from_data(run.data)).metrics["wall_s"] for run in runs]
+    walls = [run_scenario(sc.from_data(run.data), keep_trace=False).metrics["wall_s"] for run in runs]
     return 1.0 / statistics.median(walls), walls, n_steps(runs[0].data)
 
 
@@ -95,11 +95,11 @@ def loop_child(path: Path, part: int, parts: int) -> None:
     from cosim.studies.sweep import plan
 
     runs = plan(path)[1][part::parts]
-    run_scenario(sc.from_data(runs[0].data))  # imports, FMUs unzipped, C kernels loaded
+    run_scenario(sc.from_data(runs[0].data), keep_trace=False)  # imports, FMUs unzipped, C kernels loaded
     print("ready", flush=True)
     sys.stdin.readline()
     t0 = time.perf_counter()
-    loops = [run_scenario(sc.from_data(run.data)).metrics["wall_s"] for run in runs]
+    loops = [run_scenario(sc.from_data(run.data), keep_trace=False).metrics["wall_s"] for run in runs]
     print(json.dumps({"wall_s": time.perf_counter() - t0, "loops_s": loops}), flush=True)
 
 

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 import os
 import shutil
 import signal
@@ -101,6 +102,40 @@ def test_an_fmus_messages_reach_its_own_slave_among_namesakes_reused_or_freed(fm
     a.close()
 
 
+def test_a_runs_files_made_on_a_worker_are_those_a_run_into_a_folder_writes(fmu_dir, tmp_path):
+    # without a trace or figures the worker makes the two files in memory; with a trace it runs
+    # into a folder of its own and reads them back
+    plain = scenario_data()
+    traced = {**plain, "output": {**plain["output"], "trace": True}}
+    batch = cluster.run_batch([plain, traced], want=("files",), fmus=str(fmu_dir))
+    for data, result in zip((plain, traced), batch, strict=True):
+        out = tmp_path / str(data["output"]["trace"])
+        alone = run_scenario(sc.from_data(data), out, keep_trace=False)
+        written = {p.name: p.read_bytes() for p in out.iterdir() if not p.name.startswith(".")}
+        assert sorted(result["files"]) == sorted(written) == sorted(alone.metrics["files"])
+        skip = {"wall_s", "real_time_factor"}
+        for name, data_bytes in written.items():
+            if name == "metrics.json":
+                here, there = (json.loads(b) for b in (result["files"][name], data_bytes))
+                assert {k: v for k, v in here.items() if k not in skip} == \
+                       {k: v for k, v in there.items() if k not in skip}
+                assert result["files"][name] == run_path_metrics(here, there)
+            else:
+                assert result["files"][name] == data_bytes, name
+        assert alone.trace["time"].size == 0  # keep_trace=False: the trace only went to its file
+    assert sorted(batch[0]["files"]) == ["metrics.json", "scenario.yaml"]
+    metrics_only = run_scenario(sc.from_data(plain), keep_trace=False)  # no folder: metrics, no rows
+    assert metrics_only.trace["time"].size == 0 and metrics_only.metrics["energy"] == alone.metrics["energy"]
+
+
+def run_path_metrics(here: dict, there: dict) -> bytes:
+    """``there``'s metrics.json text with ``here``'s timings: the bytes a worker must have sent."""
+    from cosim.execution.run import metrics_text
+
+    return metrics_text({k: here[k] if k in ("wall_s", "real_time_factor") else v
+                         for k, v in there.items()}).encode()
+
+
 def test_the_slaves_are_instantiated_once_per_thread_and_reset_between_runs(fmu_dir):
     a = scenario_data(0.1)
     cluster.run_batch([a], fmus=str(fmu_dir))
@@ -111,12 +146,59 @@ def test_the_slaves_are_instantiated_once_per_thread_and_reset_between_runs(fmu_
     assert (bench._fmu, pid._fmu) == instances
 
 
-def test_batches_follow_the_runs_cost():
+def test_a_worker_that_passed_the_probe_for_installed_fmus_answers_at_once_and_a_refusal_is_not_kept(
+        fmu_dir, tmp_path, monkeypatch):
+    from cosim.execution import slaves
+
+    monkeypatch.setattr(cluster, "_INSTALLED", {})
+    monkeypatch.setattr(cluster, "_PROBED", {})
+    good = cluster.FMUBundle.from_folder(fmu_dir)
+    cluster.install_fmus(good, tmp_path)
+    answer = cluster.probe(good.digest)
+    assert answer.endswith(f" {os.getpid()}")
+
+    def no_more_loading(*args, **kwargs):
+        raise AssertionError("the FMUs were loaded again")
+
+    with monkeypatch.context() as m:
+        m.setattr(slaves.DirectFMUSlave, "__init__", no_more_loading)
+        assert cluster.probe(good.digest) == answer
+        with pytest.raises(AssertionError, match="loaded again"):  # a folder is not content-addressed
+            cluster.probe(str(fmu_dir))
+    broken = cluster.FMUBundle({f"{name}.fmu": b"not a zip" for name in cluster.FMU_IDS})
+    cluster.install_fmus(broken, tmp_path)
+    for _ in range(2):
+        with pytest.raises(Exception, match="zip"):
+            cluster.probe(broken.digest)
+    assert set(cluster._PROBED) == {good.digest}
+
+
+def test_batches_follow_the_runs_cost_the_costliest_first():
     assert cluster.batches([10] * 16, workers=2) == [[2 * i, 2 * i + 1] for i in range(8)]
     assert cluster.batches([10] * 4, workers=2) == [[0], [1], [2], [3]]
-    assert cluster.batches([100, 1, 1, 1, 100], workers=1) == [[0], [1, 2, 3], [4]]
+    assert cluster.batches([100, 1, 1, 1, 100], workers=1) == [[0], [4], [1, 2, 3]]
     assert cluster.batches([10] * 20, workers=1, max_steps=30) == [[*range(i, min(i + 3, 20))]
                                                                     for i in range(0, 20, 3)]
+    # a sweep over the run length: the long runs start first, the short ones fill the end
+    costs = [1000 * (1 + i % 4) for i in range(16)]
+    groups = cluster.batches(costs, workers=2)
+    loads = [sum(costs[i] for i in group) for group in groups]
+    assert loads == sorted(loads, reverse=True) and sorted(i for g in groups for i in g) == list(range(16))
+    assert max(loads) <= math.ceil(sum(costs) / (2 * cluster.BATCHES_PER_WORKER))
+    # one long run last in the file: started first, it no longer finishes alone at the end
+    costs = [1] * 12 + [8]
+    groups = cluster.batches(costs, workers=2)
+    assert groups[0] == [12]
+    assert makespan(costs, groups, 2) == 11 < makespan(costs, sorted(groups), 2) == 14
+
+
+def makespan(costs: list[int], groups: list[list[int]], workers: int) -> int:
+    """When the last batch ends, each batch going to the first worker free, in order (as
+    :meth:`Pool.map`'s priorities have Dask start them)."""
+    free = [0] * workers
+    for group in groups:
+        free[free.index(min(free))] += sum(costs[i] for i in group)
+    return max(free)
 
 
 def test_run_batch_refuses_an_unknown_want():
@@ -156,7 +238,7 @@ def _hidden_paths(client_dir: Path) -> list[Path]:
     for site_dir in site.getsitepackages():
         for finder in Path(site_dir).glob("__editable___pneumatic_cosim*_finder.py"):
             hidden |= {Path(p).parent for p in _mapping_paths(finder.read_text())}
-    return sorted(hidden)
+    return sorted(p for p in hidden if p.is_dir())  # a folder that is not there is out of sight already
 
 
 def _mapping_paths(finder_source: str) -> list[str]:
@@ -377,3 +459,24 @@ def test_workers_that_cannot_load_the_fmus_are_refused_with_their_reason(dask_cl
         assert pool.workers == 0 and "BadZipFile" in pool.unable and "\n" not in pool.unable
         results = dict(pool.map([scenario_data(0.2)]))
     assert results[0]["metrics"]["status"] == "failed" and results[0]["metrics"]["error"] == pool.unable
+
+
+def test_leaving_a_map_early_cancels_the_batches_not_done_and_lets_the_done_ones_go(dask_cluster):
+    c = dask_cluster
+    c.worker("w1")
+    _wait_for_workers(c.address, 1)
+    scenarios = [scenario_data(0.4, controller__eps_s=0.01 * (i + 1)) for i in range(4)]
+
+    def batch_tasks(pool) -> list[str]:
+        return [k for k in pool.client.run_on_scheduler(lambda dask_scheduler: list(dask_scheduler.tasks))
+                if "cosim-batch" in str(k)]
+
+    with cluster.open_pool(c.address, timeout=30) as pool:
+        results = pool.map(scenarios)
+        _, first = next(results)
+        assert first["metrics"]["status"] == "ok" and len(batch_tasks(pool)) == 4
+        results.close()  # as a Ctrl-C or a break leaves the loop
+        deadline = time.monotonic() + 30
+        while batch_tasks(pool) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert batch_tasks(pool) == []

@@ -253,8 +253,8 @@ def _bench_json_schema() -> dict[str, Any]:
             prop["exclusiveMinimum" if open_lo else "minimum"] = lo
         if math.isfinite(hi):
             prop["maximum"] = hi
-        if v.name == "flow_model":
-            prop = {"enum": [*ph.FLOW_MODELS, *ph.FLOW_MODELS.values()], "description": v.description}
+        if v.name in _NAMED:
+            prop = {"enum": [*_NAMED[v.name], *_NAMED[v.name].values()], "description": v.description}
         properties[v.name] = prop
     return {"additionalProperties": False, "properties": properties}
 

@@ -10,6 +10,9 @@ base:
   - ../paper/continuous.yaml
 overrides:
   duration: 10.0
+  # the tanh friction of docs/model.md §2: the calibrated bench's LuGre ties F_s to F_c (§9), which
+  # this sweep draws alone
+  bench.friction_model: tanh
 monte_carlo:
   count: 16
   seed: 2026

@@ -558,6 +558,7 @@ def test_non_finite_metrics_fail_the_run_without_a_numpy_warning(tmp_path):
 def test_cosim_run_of_a_controller_returning_1e300_fails_in_one_line(tmp_path):
     data = {**sc.load(SWITCHING).resolved(), "name": "quick", "duration": 0.1, "output": {"plots": False},
             "controller": {"type": "tests.cosim.test_reliability:Huge"}}
+    del data["sensing"]  # Huge takes no sensing chain
     path = tmp_path / "quick.yaml"
     path.write_text(sc.yaml.safe_dump(data))
     proc = subprocess.run([sys.executable, "-W", "default", "-m", "cosim", "run", str(path), "--out",

@@ -145,7 +145,10 @@ def test_the_nominal_bench_scenario_is_the_controllers_nominal_model():
     bench = sc.load(sc.SCENARIO_ROOT / "paper" / "nominal-switching.yaml").resolved()["bench"]
     nominal = nominal_parameters()
     for key, value in bench.items():
-        assert value == nominal[key], key
+        if key == "friction_model":  # no friction at all (F_c = 0): the tanh model of §2
+            assert value == "tanh" and bench["F_c"] == 0.0
+        elif key not in ("sigma0", "sigma1", "F_s", "v_st"):  # LuGre's, inactive under tanh
+            assert value == nominal[key], key
     differs = {k for k, v in nominal.items() if k in physics.bench_defaults() and v != physics.bench_defaults()[k]}
     assert differs <= set(bench)  # every nominal change from the defaults is in the scenario
 

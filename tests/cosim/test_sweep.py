@@ -139,6 +139,7 @@ name: mc
 base: [{SWITCHING}, {TWISTING}]
 overrides:
   duration: 0.5
+  bench.friction_model: tanh    # the paper bench's LuGre ties F_s to F_c, which this draws alone
 monte_carlo:
   count: {count}
   seed: {seed}

@@ -228,7 +228,7 @@ def _unshare_works() -> str | None:
 
 def _hidden_paths(client_dir: Path) -> list[Path]:
     """What a worker must not see: this checkout, the folder the editable install points at, and the
-    client's folder (sweep file and --out)."""
+    client's folder (sweep file and --out); each as :func:`_out_of_sight` hides it."""
     import importlib.util
 
     hidden = {CHECKOUT, client_dir}
@@ -237,8 +237,20 @@ def _hidden_paths(client_dir: Path) -> list[Path]:
         hidden.add(Path(spec.origin).resolve().parents[1])
     for site_dir in site.getsitepackages():
         for finder in Path(site_dir).glob("__editable___pneumatic_cosim*_finder.py"):
-            hidden |= {Path(p).parent for p in _mapping_paths(finder.read_text())}
-    return sorted(p for p in hidden if p.is_dir())  # a folder that is not there is out of sight already
+            hidden |= {Path(p).resolve().parent for p in _mapping_paths(finder.read_text())}
+    folders = set().union(*(_out_of_sight(p) for p in hidden if p.is_dir()))
+    return sorted(folders)  # a folder that is not there is out of sight already
+
+
+def _out_of_sight(folder: Path) -> set[Path]:
+    """``folder`` hidden whole, or, where it holds the virtual environment the tests run in (the
+    README's ``python3 -m venv .venv`` in the checkout), every folder in it but that one: the
+    workers run on that environment's interpreter and packages."""
+    prefix = Path(sys.prefix).resolve()
+    if not prefix.is_relative_to(folder):
+        return {folder}
+    keep = folder / prefix.relative_to(folder).parts[0]
+    return {p for p in folder.iterdir() if p.is_dir() and p != keep}
 
 
 def _mapping_paths(finder_source: str) -> list[str]:
@@ -284,8 +296,8 @@ class Cluster:
                 "PYTHONDONTWRITEBYTECODE": "1"}
         with (folder / "log.txt").open("w") as log:  # the process keeps its own copy of the handle
             proc = subprocess.Popen(["unshare", "--mount", "--map-root-user", "sh", "-c", f'{mounts}exec "$@"',
-                                     "sh", *command], cwd=folder, env=env, stdout=log, stderr=subprocess.STDOUT,
-                                    start_new_session=True)
+                                     "sh", sys.executable, "-m", *command],  # this environment's interpreter
+                                    cwd=folder, env=env, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
         self.procs[name] = proc
         return proc
 
@@ -357,7 +369,9 @@ def test_a_sweep_on_a_cluster_that_sees_neither_the_checkout_nor_out_survives_a_
     with _client(c.address) as client:  # the workers' view: no checkout, no --out, the package from the copy
         seen = client.run(lambda paths: [os.listdir(p) for p in paths], [str(p) for p in c.hidden])
         assert all(not any(v) for v in seen.values()), seen  # each an empty tmpfs
-        assert len(c.hidden) >= 2 and CHECKOUT in c.hidden and c.client_dir in c.hidden
+        assert c.client_dir in c.hidden
+        assert all(any(CHECKOUT / f == h or (CHECKOUT / f).is_relative_to(h) for h in c.hidden)
+                   for f in ("cosim", "controller", "fmu_plant", "scenarios")), c.hidden
         where = client.run(lambda: __import__("cosim").__file__)
         assert all(w.startswith(str(c.site)) for w in where.values()), where
         names = {info["name"]: a for a, info in client.scheduler_info(n_workers=-1)["workers"].items()}

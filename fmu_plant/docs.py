@@ -14,6 +14,7 @@ import math
 from html import escape
 
 from docutils.core import publish_parts
+from docutils.writers import html5_polyglot
 
 from . import physics
 from .model import ModelDefinition
@@ -30,7 +31,8 @@ _ROLES = "".join(f".. role:: {r}(literal)\n" for r in ("func", "class", "mod", "
 def rst_to_html(text: str) -> str:
     """The HTML body of the reStructuredText ``text``; a markup error raises (no raw reST shipped)."""
     settings = {"halt_level": 2, "report_level": 2, "output_encoding": "unicode", "doctitle_xform": False}
-    return publish_parts(_ROLES + inspect.cleandoc(text), writer_name="html5", settings_overrides=settings)["body"]
+    return publish_parts(_ROLES + inspect.cleandoc(text), writer=html5_polyglot.Writer(),
+                         settings_overrides=settings)["body"]
 
 
 def _row(cells: list[str], tag: str = "td") -> str:

@@ -86,9 +86,11 @@ import json, sys, tempfile
 from pathlib import Path
 from fmu_plant import build, codegen, docs, sampled
 
-def project_modules():
+def project_modules():  # the checkout's own, not those of a virtual environment inside it (.venv)
     files = (Path(m.__file__).resolve() for m in list(sys.modules.values()) if getattr(m, "__file__", None))
-    return {f.relative_to(build.CHECKOUT).as_posix() for f in files if f.is_relative_to(build.CHECKOUT)}
+    env = Path(sys.prefix).resolve()
+    return {f.relative_to(build.CHECKOUT).as_posix() for f in files
+            if f.is_relative_to(build.CHECKOUT) and not f.is_relative_to(env)}
 
 seen = {}
 for model_id in [*build.MODELS, *build.SAMPLED_MODELS]:  # modules pile up: each model is charged for more

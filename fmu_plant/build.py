@@ -50,7 +50,7 @@ from pathlib import Path
 
 import fmpy
 
-from . import codegen, docs, sampled
+from . import codegen, sampled
 from .bench_model import bench
 from .model import ModelDefinition
 from .pid_model import load_pid
@@ -113,6 +113,13 @@ def _run(cmd: list[str], what: str) -> None:
         detail = (result.stderr or result.stdout).strip().splitlines()
         first = next((line for line in detail if "error" in line), detail[0] if detail else "")
         raise BuildError(f"compiling {what} failed: {first} (command: {' '.join(cmd)})")
+
+
+def _documentation_html(model) -> str:
+    """The FMU's ``documentation/index.html``; docutils is loaded only by a build, not by every run."""
+    from . import docs
+
+    return docs.documentation_html(model)
 
 
 def source_files(model_id: str) -> list[Path]:
@@ -253,7 +260,7 @@ def _build_in(model_id: str, cc: str, work: Path, fmu: Path) -> None:
     if model_id in SAMPLED_MODELS:
         model = _build_sampled_in(model_id, cc, root)
         (root / "documentation").mkdir()
-        (root / "documentation" / "index.html").write_text(docs.documentation_html(model))
+        (root / "documentation" / "index.html").write_text(_documentation_html(model))
         write_zip(fmu, root)
         return
     model = MODELS[model_id]()
@@ -263,7 +270,7 @@ def _build_in(model_id: str, cc: str, work: Path, fmu: Path) -> None:
         shutil.copy(FMI_HEADER_DIR / name, sources / name)
     compile_binary(cc, sources, root / "binaries" / PLATFORM / f"{model_id}.so", model_id)
     (root / "documentation").mkdir()
-    (root / "documentation" / "index.html").write_text(docs.documentation_html(model))
+    (root / "documentation" / "index.html").write_text(_documentation_html(model))
     shutil.rmtree(sources.parent / "obj", ignore_errors=True)
     write_zip(fmu, root)
 

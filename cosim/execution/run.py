@@ -42,6 +42,7 @@ from controller.base import Controller, ControlOutput
 
 from ..scenario import Scenario, ScenarioError
 from . import reference as refs
+from .files import atomic_write, make_ordinary, temp_name
 from .master import ControllerError, Interrupted, Master, StopSignals
 from .recorder import PAPER_PHASES, MetricSums, Recorder, TraceError
 from .slaves import DirectFMUSlave, FMUSlave, Slave, SlaveError
@@ -208,50 +209,13 @@ def check_output_folder(out: Path) -> None:
         raise OutputError(f"{out}: cannot write into this folder: {exc.strerror or exc}") from None
 
 
-def _temp_name(path: Path) -> Path:
-    """A new hidden file beside ``path``, named uniquely (``.<name>.<random>.part``)."""
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".part")
-    os.close(fd)
-    return Path(tmp)
-
-
-def _make_ordinary(path: Path) -> None:
-    """mkstemp makes files 0600; results are ordinary files (0666 less the umask)."""
-    umask = os.umask(0)
-    os.umask(umask)
-    os.chmod(path, 0o666 & ~umask)
-
-
-@contextlib.contextmanager
-def replacing(path: Path) -> Iterator[Path]:
-    """A temporary name beside ``path`` to write a file under, unique to this call; the file then
-    replaces ``path`` in one step, or is removed if the writing failed: ``path`` is always a
-    whole file, the old one or the new one."""
-    tmp = _temp_name(path)
-    try:
-        yield tmp
-        _make_ordinary(tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-
-
-def _atomic_write(path: Path, text: str | bytes) -> None:
-    with replacing(path) as tmp:
-        if isinstance(text, bytes):
-            tmp.write_bytes(text)
-        else:
-            tmp.write_text(text, encoding="utf-8")
-
-
 def metrics_text(metrics: dict[str, Any]) -> str:
     """``metrics.json``'s text."""
     return json.dumps(metrics, indent=2, allow_nan=False) + "\n"
 
 
 def _write_metrics(out: Path, metrics: dict[str, Any]) -> None:
-    _atomic_write(out / "metrics.json", metrics_text(metrics))
+    atomic_write(out / "metrics.json", metrics_text(metrics))
 
 
 @contextlib.contextmanager
@@ -377,13 +341,13 @@ def _run(scenario: Scenario, out: Path | None, stop: StopSignals, *, slaves, con
                          reducers=figures.reducers if figures is not None else ())
     try:
         if out is not None:
-            reserve = _temp_name(out / ".reserve")
+            reserve = temp_name(out / ".reserve")
             reserve.write_bytes(bytes(RESERVE_BYTES))
             _forget_previous(out)
-            _atomic_write(out / "scenario.yaml", scenario.to_yaml())
+            atomic_write(out / "scenario.yaml", scenario.to_yaml())
             _write_metrics(out, {"status": "running", "scenario": scenario.name, "pid": os.getpid(),
                                  "steps_planned": scenario.n_steps})
-            part = _temp_name(out / trace_name) if scenario.output.trace else None
+            part = temp_name(out / trace_name) if scenario.output.trace else None
         recorder = Recorder(**recorder_args, csv_path=part)
     except OSError as exc:
         for path in (reserve, part):
@@ -462,18 +426,18 @@ def _run(scenario: Scenario, out: Path | None, stop: StopSignals, *, slaves, con
         return result
     reserve.unlink(missing_ok=True)  # its room is for what follows
     if part is not None and part.exists():
-        _make_ordinary(part)
+        make_ordinary(part)
         os.replace(part, out / trace_name)
         result.files.append(out / trace_name)
     result.files += [out / "scenario.yaml", out / "metrics.json"]
     _finish(result, out)
     if figures is not None and status != "interrupted" and not trace_failed:
-        from ..reports.plots import paper_figures
+        from ..reports import drawing
 
         try:
             with stop.raising():
                 _hold("figures", stop)
-                result.files += paper_figures(figures, out, scenario.output.figure_format)
+                result.files += drawing.draw(figures, out, scenario.output.figure_format)
         except KeyboardInterrupt:
             why = f"interrupted by {stop.name} while drawing the figures"
             result.signal = stop.signal
@@ -483,6 +447,8 @@ def _run(scenario: Scenario, out: Path | None, stop: StopSignals, *, slaves, con
                 metrics["stopped_while"] = "drawing the figures"
             else:  # a failed run's figures: its failure stays the reason
                 result.error = metrics["error"] = f"{result.error}; {why}"
+        except drawing.FigureError as exc:  # the drawing process's error, "Type: text" as below
+            metrics["plot_error"] = str(exc)
         except Exception as exc:  # the run and its numbers stand without figures
             metrics["plot_error"] = f"{type(exc).__name__}: {exc}"
         _finish(result, out)

@@ -541,9 +541,9 @@ def _run_system(system: System, path: Path, out_dir, duration, step, order, timi
         writer.append([np.ascontiguousarray(v) for v in trace.values()])
         writer.close()
         os.replace(part, out / "trace.csv")
-        from .run import _atomic_write
+        from .files import atomic_write
 
-        _atomic_write(out / "metrics.json", json.dumps(metrics, indent=2, allow_nan=False) + "\n")
+        atomic_write(out / "metrics.json", json.dumps(metrics, indent=2, allow_nan=False) + "\n")
     return SSPResult(trace, metrics, status, error)
 
 

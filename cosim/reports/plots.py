@@ -166,7 +166,10 @@ class FigureData:
         n, step = scenario.n_steps, scenario.step
         kind = scenario.controller.type
         k0, k1 = _window(*ZOOM, step, n)
-        import_matplotlib_meanwhile()
+        from . import drawing
+
+        if not drawing.running():  # a drawing process imports it in its own (cosim.reports.drawing)
+            import_matplotlib_meanwhile()
         return cls(
             title=LAW_NAMES.get(kind, f"controller {kind}"),
             scenario=scenario.name,
@@ -186,7 +189,7 @@ def _save(fig, path: Path, fmt: str = "png") -> Path:
     """Write ``fig`` to ``path`` through a unique temporary file (a reader never sees half a figure)."""
     import matplotlib
 
-    from ..execution.run import replacing
+    from ..execution.files import replacing
 
     # zlib's fastest level: a quarter less time encoding than the default (6), files about 12 % larger
     options = {"pil_kwargs": {"compress_level": 1}} if fmt == "png" else {}
@@ -261,12 +264,29 @@ def _clear(fig: Figure, axes: list) -> None:
 
 #: The figures of one :func:`paper_figures` call in this thread, by shape (see :func:`_figure`).
 _SHEETS = threading.local()
+#: Figures built ahead by :func:`prepare`, by shape, for the next :func:`_sheets` to start with.
+_PREPARED: dict[tuple[int, float], tuple[Figure, list]] = {}
+
+
+def prepare(shapes: Sequence[tuple[int, float]]) -> None:
+    """Build a figure of each shape ``(rows, height)`` and draw it once, empty, for the next
+    :func:`paper_figures` call of this process (and the child it forks, a copy of this memory).
+
+    A process's first figure pays for loading the font, building the axes and laying out their
+    tick labels, about a third of its time: the drawing process of ``cosim run``
+    (:mod:`cosim.reports.drawing`) pays it while the run's modules load.
+    """
+    for shape in shapes:
+        fig, axes = _new_figure(*shape)
+        fig.canvas.draw()
+        _PREPARED[shape] = fig, axes
 
 
 @contextlib.contextmanager
 def _sheets():
     """Reuse a figure for each shape drawn again within (see :func:`_figure`); forget them after."""
-    _SHEETS.by_shape = {}
+    _SHEETS.by_shape = dict(_PREPARED)  # each prepared figure serves one call (and a forked child)
+    _PREPARED.clear()
     try:
         yield
     finally:
@@ -403,8 +423,9 @@ FIGURES = {
     "fig7_overview": _overview,
     "chambers": _chambers,
 }
-#: Drawn by a second process where one can be forked: about half the work (five axes of ten).
-SECOND_HALF = ("fig6_alpha_zoom", "fig7_overview")
+#: Drawn by a second process where one can be forked: about half the drawing time (the overview's
+#: four axes, a third of it, the load force and the zoom; the parent draws the four other panels).
+SECOND_HALF = ("fig2_F_ext", "fig6_alpha_zoom", "fig7_overview")
 
 
 def _fork_second_half(data: FigureData, out: Path, fmt: str) -> int | None:

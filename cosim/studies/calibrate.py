@@ -53,7 +53,8 @@ import yaml
 from fmu_plant import physics as ph
 
 from .. import scenario as sc
-from ..execution.run import OutputError, _atomic_write, check_output_folder, replacing
+from ..execution.files import atomic_write, replacing
+from ..execution.run import OutputError, check_output_folder
 from ..reports import table
 from .calibrate_schema import Calibration, CalibrationError, checked_bench, load_calibration, read_trace
 from .cluster import ClusterError, Pool, fmu_folder, open_pool, run_batch
@@ -372,7 +373,7 @@ class Evaluations:
                 with replacing(self.folder / f"{key}.npy") as tmp, tmp.open("wb") as f:
                     np.save(f, result["residuals"])
             entry = {"point": point, **{k: v for k, v in result.items() if k != "residuals"}}
-            _atomic_write(self.folder / f"{key}.json", json.dumps(entry, indent=1) + "\n")
+            atomic_write(self.folder / f"{key}.json", json.dumps(entry, indent=1) + "\n")
         except OSError as exc:  # a full disk: the evaluations saved so far stay for a rerun
             raise OutputError(f"{self.folder}: cannot save an evaluation: {exc.strerror or exc}") from None
 
@@ -681,11 +682,11 @@ def write_outputs(result: CalibrationResult, problem: dict[str, Any], out: Path)
     """``calibration.json`` always; ``calibrated.yaml`` and the figures when a point ran."""
     out.mkdir(parents=True, exist_ok=True)
     files = [out / "calibration.json"]
-    _atomic_write(files[0], json.dumps(result.as_json(), indent=2, allow_nan=False) + "\n")
+    atomic_write(files[0], json.dumps(result.as_json(), indent=2, allow_nan=False) + "\n")
     if not result.ok:
         return files
     files.append(out / "calibrated.yaml")
-    _atomic_write(files[-1], calibrated_fragment(result))
+    atomic_write(files[-1], calibrated_fragment(result))
     files.append(_plot_fit(result, problem, out / "fit.png"))
     files.append(_plot_convergence(result, out / "convergence.png"))
     return files

@@ -41,7 +41,8 @@ import numpy as np
 import yaml
 
 from .. import scenario as sc
-from ..execution.run import TRACE_FILES, _atomic_write, check_output_folder
+from ..execution.files import atomic_write
+from ..execution.run import TRACE_FILES, check_output_folder
 from ..reports.plots import DPI, import_matplotlib, import_matplotlib_meanwhile
 from .cluster import ClusterError, open_pool, run_batch
 from .sweep_schema import Distribution, MonteCarlo, Sweep, SweepError, load_sweep, nest
@@ -215,7 +216,7 @@ def write_run(folder: Path, run: Run, result: dict[str, Any]) -> dict[str, Any]:
         if trace not in files and (folder / trace).exists():
             (folder / trace).unlink()  # an older run's trace would not match these metrics
     for name in sorted(files, key=lambda n: n == "metrics.json"):
-        _atomic_write(folder / name, files[name])
+        atomic_write(folder / name, files[name])
     return metrics
 
 
@@ -390,7 +391,7 @@ def write_table(result: SweepResult, path: Path) -> Path:
     writer.writeheader()
     for row in result.rows:
         writer.writerow({k: "" if v is None else v for k, v in row.items()})
-    _atomic_write(path, buffer.getvalue())
+    atomic_write(path, buffer.getvalue())
     return path
 
 

@@ -289,7 +289,7 @@ def test_a_figure_failing_in_the_child_raises_its_error_in_the_parent(tmp_path):
 
 def interrupted_parent(folder: str) -> dict:
     forks = counting_forks()
-    stub_figures(fig2_F_ext=KeyboardInterrupt())  # the parent's first figure
+    stub_figures(fig3_position=KeyboardInterrupt())  # the parent's first figure
     try:
         plots.paper_figures(reduced_data(), Path(folder))
     except KeyboardInterrupt:
@@ -301,3 +301,117 @@ def test_ctrl_c_in_the_parent_stops_the_child_and_leaves_no_temporary_file(tmp_p
     report = in_a_new_interpreter("interrupted_parent", tmp_path)
     assert report == {"forks": 1, "reaped": True, "interrupted": True}
     assert not list(tmp_path.glob(".*.part"))
+
+
+# The drawing process of `cosim run` (cosim.reports.drawing), each check in a new interpreter:
+# the process forks only where no other thread is alive.
+
+def drawn_by_the_drawing_process(folder: str) -> dict:
+    from PIL import Image
+
+    from cosim.reports import drawing
+
+    drawing.start(["run", "--out", folder])
+    pid = drawing._DRAWER.pid
+    there = Path(folder) / "there"
+    there.mkdir()
+    files = drawing.draw(reduced_data(), there, "png")
+    here = plots.paper_figures(reduced_data(), Path(folder), "png")  # this process draws them too
+    same = [np.array_equal(np.asarray(Image.open(a)), np.asarray(Image.open(b))) for a, b in zip(files, here)]
+    return {"pid": pid, "me": os.getpid(), "reaped": reaped(pid), "files": [p.name for p in files],
+            "same": same, "again": drawing.running()}
+
+
+def test_the_drawing_process_draws_the_figures_this_process_would(tmp_path):
+    report = in_a_new_interpreter("drawn_by_the_drawing_process", tmp_path)
+    assert report["pid"] != report["me"] and report["reaped"] and not report["again"]
+    assert report["files"] == [f"{name}.png" for name in plots.FIGURES]
+    assert report["same"] == [True] * len(plots.FIGURES)  # pixel for pixel
+    assert not list(tmp_path.glob("**/.*.part"))
+
+
+def a_dead_drawing_process(folder: str) -> dict:
+    import signal
+
+    from cosim.reports import drawing
+
+    drawing.start(["run"])
+    os.kill(drawing._DRAWER.pid, signal.SIGKILL)
+    stub_figures()
+    return {"files": [p.name for p in drawing.draw(reduced_data(), Path(folder), "svg")]}
+
+
+def test_a_drawing_process_that_died_leaves_the_figures_to_the_run(tmp_path):
+    assert in_a_new_interpreter("a_dead_drawing_process", tmp_path) == {
+        "files": [f"{name}.svg" for name in plots.FIGURES]}
+
+
+def a_failing_drawing_process(folder: str) -> dict:
+    from cosim.reports import drawing
+
+    drawing.start(["run"])
+    pid = drawing._DRAWER.pid
+    try:
+        drawing.draw(reduced_data(), Path(folder), "bmp")
+    except drawing.FigureError as exc:
+        return {"error": str(exc), "reaped": reaped(pid)}
+    return {"error": None}
+
+
+def test_the_drawing_process_s_error_reaches_the_run_with_its_type(tmp_path):
+    assert in_a_new_interpreter("a_failing_drawing_process", tmp_path) == {
+        "error": "ValueError: figure format 'bmp': must be one of png, svg, pdf", "reaped": True}
+
+
+def ctrl_c_while_the_drawing_process_draws(folder: str) -> dict:
+    import signal
+    import time
+
+    from cosim.reports import drawing
+
+    drawing.start(["run"])
+    pid = drawing._DRAWER.pid
+    out = Path(folder)
+
+    def interrupt_once_it_draws() -> None:  # its first temporary file: it is drawing
+        deadline = time.monotonic() + 60
+        while not list(out.glob(".*.part")) and time.monotonic() < deadline:
+            time.sleep(0.002)
+        os.kill(os.getpid(), signal.SIGINT)
+
+    threading.Thread(target=interrupt_once_it_draws, daemon=True).start()
+    try:
+        drawing.draw(reduced_data(), out, "pdf")
+    except KeyboardInterrupt:
+        left = sorted(p.name for p in out.iterdir())
+        time.sleep(1.5)  # a child still drawing would write more meanwhile
+        return {"interrupted": True, "reaped": reaped(pid), "left": left,
+                "later": sorted(p.name for p in out.iterdir())}
+    return {"interrupted": False}
+
+
+def test_ctrl_c_while_the_drawing_process_draws_stops_it_and_its_child(tmp_path):
+    report = in_a_new_interpreter("ctrl_c_while_the_drawing_process_draws", tmp_path)
+    assert report["interrupted"] and report["reaped"]
+    assert not [n for n in report["left"] if n.endswith(".part")]
+    assert report["later"] == report["left"]  # nothing written after the stop
+    assert len(report["left"]) < len(plots.FIGURES)
+
+
+def test_cosim_run_without_figures_leaves_no_drawing_process(tmp_path):
+    path = tmp_path / "quiet.yaml"
+    path.write_text(f"extends: {ROOT / 'scenarios' / 'paper' / 'switching.yaml'}\nname: quiet\n"
+                    "duration: 0.05\noutput:\n  plots: false\n")
+    out = tmp_path / "out"
+    proc = subprocess.run([sys.executable, "-m", "cosim", "run", str(path), "--out", str(out)], capture_output=True,
+                          text=True, timeout=300, cwd=ROOT)
+    assert proc.returncode == 0, proc.stderr
+    assert not list(out.glob("*.png"))
+    mine = []
+    for cmdline in Path("/proc").glob("[0-9]*/cmdline"):
+        try:
+            if str(out).encode() in cmdline.read_bytes():
+                mine.append(cmdline.parent.name)
+        except OSError:
+            pass  # a process that ended meanwhile
+    assert not mine  # the drawing process ended with the run

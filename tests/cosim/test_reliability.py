@@ -333,7 +333,7 @@ def test_the_temporary_trace_of_a_killed_run_is_removed_by_the_next_run(tmp_path
 
 
 def test_temporary_names_are_unique_and_results_replace_in_one_step(tmp_path):
-    from cosim.execution.run import replacing
+    from cosim.execution.files import replacing
 
     target = tmp_path / "fig.png"
     with replacing(target) as a, replacing(target) as b:

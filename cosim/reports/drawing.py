@@ -1,0 +1,177 @@
+"""The figures of ``cosim run`` drawn by a process of their own, started before the run's modules load.
+
+On a machine of two cores a run's master loop takes one and its trace writer most of the other.
+matplotlib's import (about half a second) and a process's first figure (its fonts, its axes, a few
+tenths more) then compete with them, on a thread of the run's process, for both the cores and
+the GIL. So ``cosim run`` forks, before it imports anything heavy, a drawing process
+(:func:`start`): while the command loads its modules on one core, that process imports matplotlib
+and builds the figures' shapes on the other (:func:`~cosim.reports.plots.prepare`), then sleeps on a
+pipe through the run. At the end the run sends it the reduced data of its figures
+(:class:`~cosim.reports.plots.FigureData`, a few hundred kilobytes) and the folder; it draws them
+with :func:`~cosim.reports.plots.paper_figures` (which forks once more to draw half of them on the
+second core) and answers with the files written, or with the error that stopped it.
+
+Where it cannot help, the run draws its figures itself, as any other caller of
+:func:`~cosim.execution.run.run_scenario` does: no ``fork`` (Windows), another thread alive, a
+command other than ``run``, or the drawing process gone (killed, out of memory) before it answered.
+It ignores Ctrl-C (the run decides, and on an interrupt stops it and its child, removing their
+temporary files) and leaves by ``os._exit``; a run that ends without figures closes the pipe at exit,
+which ends it.
+"""
+
+from __future__ import annotations
+
+import atexit
+import os
+import pickle
+import signal
+import sys
+import threading
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from .plots import FigureData
+
+#: The figures' shapes built ahead (see :func:`cosim.reports.plots.prepare`): a single panel, and the
+#: overview of four panels that the paper's laws with an exponent get.
+SHAPES = ((1, 2.9), (4, 1.9))
+
+
+class FigureError(RuntimeError):
+    """The drawing process could not draw the figures; the message is its error, ``Type: text``."""
+
+
+@dataclass
+class _Drawer:
+    pid: int
+    send: int  #: the pipe to it: the run's figures, then closed
+    receive: int  #: the pipe from it: its answer, then closed
+
+    def ask(self, message: bytes) -> tuple[str, object] | None:
+        """Send ``message``, wait for the answer; None if the process died without one."""
+        try:
+            view = memoryview(message)
+            while view:
+                view = view[os.write(self.send, view):]
+        except BrokenPipeError:
+            pass  # it is gone: its answer is empty
+        finally:
+            os.close(self.send)
+        with os.fdopen(self.receive, "rb") as answers:
+            answer = answers.read()
+        self.reap()
+        try:
+            return pickle.loads(answer) if answer else None
+        except (pickle.UnpicklingError, EOFError):
+            return None  # cut short: it died while answering
+
+    def stop(self, out: Path) -> None:
+        """Kill it and its child (its own process group) and remove the temporary files they left."""
+        from .plots import FIGURES
+
+        try:
+            os.killpg(self.pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+        self.reap()
+        for name in FIGURES:
+            for tmp in out.glob(f".{name}.*.part"):
+                tmp.unlink(missing_ok=True)
+
+    def reap(self) -> None:
+        try:
+            os.waitpid(self.pid, 0)
+        except ChildProcessError:
+            pass
+
+
+_DRAWER: _Drawer | None = None
+
+
+def start(argv: Sequence[str]) -> None:
+    """Fork the drawing process if ``argv`` (the command's arguments) is a ``cosim run`` that may
+    draw figures and this process can fork safely; call it before the heavy imports."""
+    global _DRAWER
+    if (_DRAWER is not None or list(argv[:1]) != ["run"] or {"-h", "--help"} & set(argv)
+            or not hasattr(os, "fork") or threading.active_count() > 1):
+        return
+    to_drawer, from_run = os.pipe()
+    to_run, from_drawer = os.pipe()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    pid = os.fork()
+    if pid == 0:
+        os.close(from_run)
+        os.close(to_run)
+        _serve(to_drawer, from_drawer)
+    os.close(to_drawer)
+    os.close(from_drawer)
+    _DRAWER = _Drawer(pid, from_run, to_run)
+    atexit.register(_close)
+
+
+def running() -> bool:
+    """Whether a drawing process waits for this process's figures."""
+    return _DRAWER is not None
+
+
+def draw(data: FigureData, out: Path, fmt: str) -> list[Path]:
+    """The run's figures drawn into ``out``: by the drawing process if one waits, else here."""
+    global _DRAWER
+    from .plots import paper_figures
+
+    drawer, _DRAWER = _DRAWER, None
+    if drawer is None:
+        return paper_figures(data, out, fmt)
+    try:
+        answer = drawer.ask(pickle.dumps((data, str(out), fmt), protocol=pickle.HIGHEST_PROTOCOL))
+    except BaseException:  # Ctrl-C or SIGTERM while it draws: stop it, leave no half-written file
+        drawer.stop(out)
+        raise
+    if answer is None:  # it died: draw them here
+        return paper_figures(data, out, fmt)
+    kind, value = answer
+    if kind == "error":
+        raise FigureError(value)
+    return [Path(p) for p in value]
+
+
+def _close() -> None:
+    """At exit without figures: closing the pipe ends the drawing process."""
+    global _DRAWER
+    drawer, _DRAWER = _DRAWER, None
+    if drawer is not None:
+        os.close(drawer.send)
+        os.close(drawer.receive)
+        drawer.reap()
+
+
+def _serve(receive: int, send: int) -> None:
+    """The drawing process: prepare, wait for the figures, draw them, answer; never returns."""
+    code = 1
+    try:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        signal.signal(signal.SIGTERM, signal.SIG_DFL)
+        os.setpgid(0, 0)  # the run stops it and the child it forks together
+        from . import plots
+
+        plots.import_matplotlib()
+        plots.prepare(SHAPES)
+        with os.fdopen(receive, "rb") as requests:
+            request = requests.read()
+        if not request:  # the run ended without figures
+            code = 0
+            return
+        data, out, fmt = pickle.loads(request)
+        try:
+            answer = ("files", [str(p) for p in plots.paper_figures(data, Path(out), fmt)])
+        except Exception as exc:
+            answer = ("error", f"{type(exc).__name__}: {exc}")
+        with os.fdopen(send, "wb") as answers:
+            answers.write(pickle.dumps(answer))
+        code = 0
+    finally:
+        os._exit(code)

@@ -11,7 +11,8 @@ median of ``--reps`` repetitions (the machine is shared and noisy):
 * the simulation's own wall time, the baseline: ``wall_s`` of that run's ``metrics.json`` (the
   loop and its trace written to disk);
 * the same ``cosim run`` with ``output.plots: false``: the figures' share of the end-to-end time
-  is the difference (matplotlib's import overlaps the run, so it is less than drawing them),
+  is the difference (matplotlib's import and the first figure's set-up are made by the drawing
+  process while the command starts, see cosim.reports.drawing, so it is less than drawing them),
   and its simulation time, untouched by the import, a second baseline;
 * the CPU time of each child (user and system, all its threads and its drawing child): on a
   shared machine wall times follow the load, CPU times much less;
@@ -115,7 +116,7 @@ def main() -> None:
     ratio = full["end_to_end"] / full["sim"]
     memory = med[f"{args.long:g} s"]["peak_mb"] / full["peak_mb"]
     print(f"  end to end / simulation, 60 s: {ratio:.2f} (target <= 2); against the simulation of the run "
-          f"without figures (matplotlib's import on a thread does not slow it there): "
+          f"without figures (no drawing process waits beside it there): "
           f"{full['end_to_end'] / bare['sim']:.2f}")
     print(f"  peak RSS {args.long:g} s / 60 s: {memory:.2f} (target <= 1.3)")
 

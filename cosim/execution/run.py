@@ -334,6 +334,10 @@ def _run(scenario: Scenario, out: Path | None, stop: StopSignals, *, slaves, con
         from ..reports.plots import FigureData
 
         figures = FigureData.for_scenario(scenario)
+    else:
+        from ..reports import drawing
+
+        drawing.dismiss()  # a cosim run's drawing process (cosim.reports.drawing) has nothing to do
     reserve = part = None
     recorder_args = dict(step=scenario.step, columns=columns, reference=y_ref, every=scenario.output.every,
                          keep=keep_trace, trace_format=fmt, trace_name=trace_name,

@@ -139,6 +139,20 @@ def draw(data: FigureData, out: Path, fmt: str) -> list[Path]:
     return [Path(p) for p in value]
 
 
+def dismiss() -> None:
+    """The run draws no figures: stop the drawing process now rather than let it finish preparing."""
+    global _DRAWER
+    drawer, _DRAWER = _DRAWER, None
+    if drawer is not None:
+        os.close(drawer.send)
+        os.close(drawer.receive)
+        try:
+            os.killpg(drawer.pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+        drawer.reap()
+
+
 def _close() -> None:
     """At exit without figures: closing the pipe ends the drawing process."""
     global _DRAWER

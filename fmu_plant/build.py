@@ -9,7 +9,7 @@ equations to generate) and returns their paths by model identifier. For each Cas
 1. :func:`fmu_plant.codegen.generate` writes the equations' C, ``model_config.h`` and
    ``modelDescription.xml`` into ``<out_dir>/<id>/``;
 2. the equations (CasADi's C, unused parameters marked by :func:`fmu_plant.codegen.mark_unused_parameters`)
-   and the hand-written wrapper compile with ``-std=c99 -Wall -Wextra -Wpedantic -Werror``, so the
+   and the hand-written wrapper (with ``fmi2_wrapper_core.h``, shared with the sampled wrapper) compile with ``-std=c99 -Wall -Wextra -Wpedantic -Werror``, so the
    shipped sources are clean under the flags another tool would use, and with
    ``-O2 -fPIC -ffp-contract=off`` (no fused multiply-add: results reproducible);
 3. the FMU is zipped reproducibly (sorted entries, fixed timestamps) with
@@ -124,7 +124,7 @@ def _documentation_html(model) -> str:
 
 def source_files(model_id: str) -> list[Path]:
     """Every file the FMU ``model_id`` is built from: the C copied into its ``sources/`` (the
-    wrapper, the model's C files, the FMI headers) and the source of every module of the project
+    wrapper and the core it includes, the model's C files, the FMI headers) and the source of every module of the project
     that its build runs, whose code, tables and docstrings make its C, ``modelDescription.xml``,
     ``model_config.h`` and ``documentation/index.html``: all of ``fmu_plant`` and, for the
     hand-written models, the ``controller`` package (the law's defaults and docstring) and the
@@ -132,11 +132,11 @@ def source_files(model_id: str) -> list[Path]:
     build imports and the files its ``sources/`` holds."""
     python = sorted(PACKAGE_DIR.glob("*.py"))
     if model_id in SAMPLED_MODELS:
-        c_files = [sampled.WRAPPER_SOURCE, *SAMPLED_MODELS[model_id]().sources]
+        c_files = [sampled.WRAPPER_SOURCE, codegen.WRAPPER_CORE, *SAMPLED_MODELS[model_id]().sources]
         python += [*sorted((CHECKOUT / "controller").glob("*.py")), CHECKOUT / "cosim" / "__init__.py",
                    *(CHECKOUT / "cosim" / "execution" / n for n in ("__init__.py", "reference.py"))]
     else:
-        c_files = [codegen.WRAPPER_SOURCE]
+        c_files = [codegen.WRAPPER_SOURCE, codegen.WRAPPER_CORE]
     return [*python, *c_files, *(FMI_HEADER_DIR / n for n in FMI_HEADERS)]
 
 
@@ -265,7 +265,8 @@ def _build_in(model_id: str, cc: str, work: Path, fmu: Path) -> None:
         return
     model = MODELS[model_id]()
     codegen.generate(model, sources, provenance(model_id))
-    shutil.copy(codegen.WRAPPER_SOURCE, sources / codegen.WRAPPER_SOURCE.name)
+    for wrapper in (codegen.WRAPPER_SOURCE, codegen.WRAPPER_CORE):
+        shutil.copy(wrapper, sources / wrapper.name)
     for name in FMI_HEADERS:
         shutil.copy(FMI_HEADER_DIR / name, sources / name)
     compile_binary(cc, sources, root / "binaries" / PLATFORM / f"{model_id}.so", model_id)

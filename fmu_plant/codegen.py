@@ -42,6 +42,8 @@ from .physics import bound_violation
 #: The CasADi functions of a model that the wrapper calls, in this order.
 FUNCTIONS = ("rk4_substep", "outputs", "initial", "h_lim", "limits", "rhs", "directional")
 WRAPPER_SOURCE = Path(__file__).parent / "c" / "fmi2_cs_wrapper.c"
+#: What the CasADi and the sampled wrapper share (included by both, shipped in ``sources/``).
+WRAPPER_CORE = Path(__file__).parent / "c" / "fmi2_wrapper_core.h"
 LOG_CATEGORIES = {
     "logStatusWarning": "warnings: the state left the paper's operating domain (once per variable and side)",
     "logStatusError": "errors: refused calls and values, the state left the model's validity, wrong state",

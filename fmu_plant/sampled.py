@@ -1,8 +1,8 @@
 """The two hand-written FMUs of the closed loop: ``PaperReference`` and ``SlidingModeController``.
 
 Both are FMI 2.0 Co-Simulation FMUs made of the generic sampled wrapper
-``fmu_plant/c/fmi2_sampled_wrapper.c`` (see its header for the step semantics) and one model C
-file. What the CasADi models get from :mod:`fmu_plant.codegen` these get too, from the same code:
+``fmu_plant/c/fmi2_sampled_wrapper.c`` (see its header for the step semantics; what it shares with
+the CasADi wrapper is in ``fmu_plant/c/fmi2_wrapper_core.h``) and one model C file. What the CasADi models get from :mod:`fmu_plant.codegen` these get too, from the same code:
 the variable table (:class:`~fmu_plant.model.Variable`) generates ``modelDescription.xml``, the
 value-reference tables of ``model_config.h`` and the documentation page; the only difference is
 that the direct feedthrough is declared in the table (:attr:`SampledModel.dependencies`), read
@@ -351,10 +351,11 @@ def generate(model: SampledModel, source_dir: Path, provenance: codegen.Provenan
     import shutil
 
     source_dir.mkdir(parents=True, exist_ok=True)
-    for src in (WRAPPER_SOURCE, *model.sources):
+    c_files = (WRAPPER_SOURCE, codegen.WRAPPER_CORE, *model.sources)
+    for src in c_files:
         shutil.copy(src, source_dir / src.name)
     source_files = [WRAPPER_SOURCE.name]
-    content = "".join(p.read_text() for p in (WRAPPER_SOURCE, *model.sources))
+    content = "".join(p.read_text() for p in c_files)
     undated = codegen.Provenance(provenance.version, provenance.author, provenance.license)
     guid = codegen.guid_of(codegen.model_description_xml(model, "", source_files, undated) + content
                            + config_header(model, ""))

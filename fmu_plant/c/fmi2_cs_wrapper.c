@@ -30,6 +30,10 @@
  * validity, e.g. |y_start| >= V0/S) and after every step: leaving a validity limit is fmi2Error,
  * leaving the operating domain one warning per variable and side (docs/model.md §2.2). Every entry point checks the instance's magic number,
  * so that a call with a freed instance (still mapped) returns fmi2Error instead of using it.
+ *
+ * What does not depend on the model (logging, the state machine, the values other than Real ones,
+ * the FMU state's copy and serialization, the status) is fmi2_wrapper_core.h, shared with
+ * fmi2_sampled_wrapper.c; this file defines the core's hooks and what calls the CasADi functions.
  */
 #include <math.h>
 #include <stdarg.h>
@@ -77,25 +81,11 @@ typedef struct {
 enum { FN_RK4_SUBSTEP, FN_OUTPUTS, FN_INITIAL, FN_H_LIM, FN_LIMITS, FN_RHS, FN_DIRECTIONAL, N_FUNCTIONS };
 static const CasadiFunction MODEL_FUNCTIONS[N_VARIANTS][N_FUNCTIONS] = {MODEL_FUNCTION_ROWS};
 
-#define STRINGIFY_(x) #x
-#define STRINGIFY(x) STRINGIFY_(x)
 #define SNAPSHOT_MAGIC "FMUPLNT"
 #define SNAPSHOT_VERSION 2u
-/* "FMUP": the first field of a live instance; fmi2FreeInstance clears it. */
-#define INSTANCE_MAGIC 0x464d5550u
 /* Tolerance on h/h_lim before rounding up, so that h = 4*h_lim is 4 substeps, not 5. */
 #define SUBSTEP_ROUNDING 1e-12
 #define MAX_SUBSTEPS 100000000.0
-
-typedef enum {
-    STATE_INSTANTIATED = 1 << 0,
-    STATE_INITIALIZATION = 1 << 1,
-    STATE_STEP_COMPLETE = 1 << 2,
-    STATE_TERMINATED = 1 << 3,
-    STATE_ERROR = 1 << 4
-} ModelState;
-
-#define ANY_STATE (STATE_INSTANTIATED | STATE_INITIALIZATION | STATE_STEP_COMPLETE | STATE_TERMINATED | STATE_ERROR)
 
 /* The part of an instance that an FMU state saves and restores, and serialization writes. */
 typedef struct {
@@ -133,66 +123,7 @@ typedef struct {
     casadi_real *w;
 } Instance;
 
-/* ------------------------------------------------------------------------------------------ */
-/* Logging and memory                                                                          */
-/* ------------------------------------------------------------------------------------------ */
-
-static void log_message(const Instance *m, fmi2Status status, const char *category, const char *fmt, ...) {
-    char text[1024];
-    char escaped[2048];
-    size_t i, j = 0;
-    va_list args;
-    if (!m->callbacks.logger) return;
-    if (status == fmi2OK && !m->logging_on) return;
-    va_start(args, fmt);
-    vsnprintf(text, sizeof(text), fmt, args);
-    va_end(args);
-    /* The logger treats the message as a format string: double every '%'. */
-    for (i = 0; text[i] != '\0' && j + 2 < sizeof(escaped); i++) {
-        escaped[j++] = text[i];
-        if (text[i] == '%') escaped[j++] = '%';
-    }
-    escaped[j] = '\0';
-    m->callbacks.logger(m->callbacks.componentEnvironment, m->instance_name, status, category, escaped);
-}
-
-#define LOG_ERROR(m, ...) log_message((m), fmi2Error, "logStatusError", __VA_ARGS__)
-#define LOG_WARNING(m, ...) log_message((m), fmi2Warning, "logStatusWarning", __VA_ARGS__)
-#define LOG_EVENT(m, ...) log_message((m), fmi2OK, "logEvents", __VA_ARGS__)
-
-static void *allocate(const fmi2CallbackFunctions *cb, size_t n, size_t size) {
-    if (n == 0) n = 1;
-    return cb->allocateMemory ? cb->allocateMemory(n, size) : calloc(n, size);
-}
-
-static void release(const fmi2CallbackFunctions *cb, void *ptr) {
-    if (!ptr) return;
-    if (cb->freeMemory) cb->freeMemory(ptr);
-    else free(ptr);
-}
-
-static const char *state_name(int state) {
-    switch (state) {
-    case STATE_INSTANTIATED: return "instantiated";
-    case STATE_INITIALIZATION: return "initialization mode";
-    case STATE_STEP_COMPLETE: return "step complete";
-    case STATE_TERMINATED: return "terminated";
-    case STATE_ERROR: return "error";
-    default: return "unknown";
-    }
-}
-
-/* Refuse a call in a state where FMI 2.0 does not allow it. */
-static int allowed(Instance *m, const char *function, int states) {
-    if (!m || m->magic != INSTANCE_MAGIC) return 0; /* not an instance, or a freed one: nothing to log to */
-    if (m->s.model_state & states) return 1;
-    LOG_ERROR(m, "%s must not be called in state %s.", function, state_name(m->s.model_state));
-    return 0;
-}
-
-#define ENTER(function, states)                            \
-    Instance *m = (Instance *)c;                           \
-    if (!allowed(m, function, states)) return fmi2Error
+#include "fmi2_wrapper_core.h"
 
 /* ------------------------------------------------------------------------------------------ */
 /* Calling the CasADi functions                                                                 */
@@ -378,88 +309,24 @@ static fmi2Status update_outputs(Instance *m) {
     return fmi2OK;
 }
 
+/* ------------------------------------------------------------------------------------------ */
+/* The hooks of fmi2_wrapper_core.h                                                            */
+/* ------------------------------------------------------------------------------------------ */
+
 static void set_defaults(Instance *m) {
-    memset(&m->s, 0, sizeof(m->s));
-    memcpy(m->s.magic, SNAPSHOT_MAGIC, sizeof(SNAPSHOT_MAGIC));
-    m->s.version = SNAPSHOT_VERSION;
-    m->s.size = (uint32_t)sizeof(Snapshot);
-    strncpy(m->s.guid, MODEL_GUID, sizeof(m->s.guid) - 1);
+    default_snapshot(m);
     m->s.n_x = N_X; m->s.n_u = N_U; m->s.n_p = N_P;
-    m->s.model_state = STATE_INSTANTIATED;
-    memcpy(m->s.u, U_START, sizeof(U_START));
-    memcpy(m->s.p, P_START, sizeof(P_START));
     m->fn = functions_for(m->s.p);
     m->h_lim = NAN;
     m->y_valid = 0;
     memset(m->warned, 0, sizeof(m->warned));
 }
 
-/* ------------------------------------------------------------------------------------------ */
-/* Inquire platform and version, logging                                                       */
-/* ------------------------------------------------------------------------------------------ */
-
-const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
-
-const char *fmi2GetVersion(void) { return fmi2Version; }
-
-fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t nCategories, const fmi2String categories[]) {
-    size_t i;
-    ENTER("fmi2SetDebugLogging", ANY_STATE);
-    for (i = 0; i < nCategories; i++) {
-        if (!categories[i] || (strcmp(categories[i], "logStatusWarning") && strcmp(categories[i], "logStatusError") &&
-                               strcmp(categories[i], "logEvents"))) {
-            LOG_ERROR(m, "fmi2SetDebugLogging: unknown log category \"%s\".", categories[i] ? categories[i] : "(null)");
-            return fmi2Error;
-        }
-    }
-    m->logging_on = loggingOn;
-    return fmi2OK;
-}
-
-/* ------------------------------------------------------------------------------------------ */
-/* Creation and destruction                                                                    */
-/* ------------------------------------------------------------------------------------------ */
-
-fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
-                              fmi2String fmuResourceLocation, const fmi2CallbackFunctions *functions,
-                              fmi2Boolean visible, fmi2Boolean loggingOn) {
+/* Work arrays large enough for every function of every variant. */
+static int allocate_work(Instance *m) {
     casadi_int n_arg = 0, n_res = 0, n_iw = 0, n_w = 0;
-    Instance *m;
-    size_t len;
     int i, j;
-    (void)fmuResourceLocation;
-    (void)visible;
-    if (!functions || !functions->logger) return NULL;
-    if (!instanceName || !instanceName[0]) {
-        functions->logger(functions->componentEnvironment, "?", fmi2Error, "logStatusError",
-                          "fmi2Instantiate: instanceName must be a non-empty string.");
-        return NULL;
-    }
-#ifdef MODEL_EXCHANGE
-    if (fmuType != fmi2CoSimulation && fmuType != fmi2ModelExchange) {
-#else
-    if (fmuType != fmi2CoSimulation) {
-#endif
-        functions->logger(functions->componentEnvironment, instanceName, fmi2Error, "logStatusError",
-                          "fmi2Instantiate: " STRINGIFY(MODEL_IDENTIFIER) " does not support this FMU type.");
-        return NULL;
-    }
-    if (!fmuGUID || strcmp(fmuGUID, MODEL_GUID)) {
-        functions->logger(functions->componentEnvironment, instanceName, fmi2Error, "logStatusError",
-                          "fmi2Instantiate: wrong GUID (expected " MODEL_GUID ").");
-        return NULL;
-    }
-    m = (Instance *)allocate(functions, 1, sizeof(Instance));
-    if (!m) return NULL;
-    memset(m, 0, sizeof(*m));
-    m->magic = INSTANCE_MAGIC;
-    m->type = fmuType;
-    m->callbacks = *functions;
-    m->logging_on = loggingOn;
-    len = strlen(instanceName) + 1;
-    m->instance_name = (char *)allocate(functions, len, 1);
-    if (m->instance_name) memcpy(m->instance_name, instanceName, len);
-    for (i = 0; i < N_VARIANTS; i++) { /* work arrays large enough for every function of every variant */
+    for (i = 0; i < N_VARIANTS; i++) {
         for (j = 0; j < N_FUNCTIONS; j++) {
             casadi_int a = 0, r = 0, iw = 0, w = 0;
             MODEL_FUNCTIONS[i][j].work(&a, &r, &iw, &w);
@@ -469,60 +336,41 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
             if (w > n_w) n_w = w;
         }
     }
-    m->arg = (const casadi_real **)allocate(functions, (size_t)n_arg, sizeof(casadi_real *));
-    m->res = (casadi_real **)allocate(functions, (size_t)n_res, sizeof(casadi_real *));
-    m->iw = (casadi_int *)allocate(functions, (size_t)n_iw, sizeof(casadi_int));
-    m->w = (casadi_real *)allocate(functions, (size_t)n_w, sizeof(casadi_real));
-    if (!m->instance_name || !m->arg || !m->res || !m->iw || !m->w) {
-        functions->logger(functions->componentEnvironment, instanceName, fmi2Error, "logStatusError",
-                          "fmi2Instantiate: out of memory.");
-        fmi2FreeInstance(m);
-        return NULL;
-    }
-    set_defaults(m);
-    return m;
+    m->arg = (const casadi_real **)allocate(&m->callbacks, (size_t)n_arg, sizeof(casadi_real *));
+    m->res = (casadi_real **)allocate(&m->callbacks, (size_t)n_res, sizeof(casadi_real *));
+    m->iw = (casadi_int *)allocate(&m->callbacks, (size_t)n_iw, sizeof(casadi_int));
+    m->w = (casadi_real *)allocate(&m->callbacks, (size_t)n_w, sizeof(casadi_real));
+    return m->arg && m->res && m->iw && m->w;
 }
 
-void fmi2FreeInstance(fmi2Component c) {
-    Instance *m = (Instance *)c;
-    fmi2CallbackFunctions cb;
-    if (!m || m->magic != INSTANCE_MAGIC) return; /* NULL, or freed already */
-    m->magic = 0;
-    cb = m->callbacks;
-    release(&cb, (void *)m->arg);
-    release(&cb, m->res);
-    release(&cb, m->iw);
-    release(&cb, m->w);
-    release(&cb, m->instance_name);
-    release(&cb, m);
+static void release_work(Instance *m) {
+    release(&m->callbacks, (void *)m->arg);
+    release(&m->callbacks, m->res);
+    release(&m->callbacks, m->iw);
+    release(&m->callbacks, m->w);
 }
 
-/* ------------------------------------------------------------------------------------------ */
-/* Initialisation, termination, reset                                                          */
-/* ------------------------------------------------------------------------------------------ */
-
-fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined, fmi2Real tolerance,
-                               fmi2Real startTime, fmi2Boolean stopTimeDefined, fmi2Real stopTime) {
-    ENTER("fmi2SetupExperiment", STATE_INSTANTIATED);
-    (void)toleranceDefined;
-    (void)tolerance;
-    (void)stopTimeDefined;
-    (void)stopTime;
-    if (!isfinite(startTime)) {
-        LOG_ERROR(m, "fmi2SetupExperiment: startTime is not finite.");
-        return fmi2Error;
-    }
-    m->s.start_time = startTime;
-    m->s.time = startTime;
-    return fmi2OK;
+static void set_start_time(Instance *m, double start_time) {
+    m->s.start_time = start_time;
+    m->s.time = start_time;
 }
 
-fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
-    ENTER("fmi2EnterInitializationMode", STATE_INSTANTIATED);
-    m->s.model_state = STATE_INITIALIZATION;
+/* The outputs are of other values; a selector may have changed. */
+static void values_changed(Instance *m) {
     m->y_valid = 0;
-    return fmi2OK;
+    m->fn = functions_for(m->s.p);
 }
+
+/* The parameters may be another instance's: derive what depends on them again. */
+static void restored(Instance *m) {
+    m->fn = functions_for(m->s.p);
+    m->h_lim = step_limit(m);
+    m->y_valid = 0;
+}
+
+/* ------------------------------------------------------------------------------------------ */
+/* Initialisation                                                                              */
+/* ------------------------------------------------------------------------------------------ */
 
 fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
     double h_lim;
@@ -547,24 +395,9 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
     return status;
 }
 
-fmi2Status fmi2Terminate(fmi2Component c) {
-    ENTER("fmi2Terminate", STATE_STEP_COMPLETE | STATE_ERROR);
-    m->s.model_state = STATE_TERMINATED;
-    return fmi2OK;
-}
-
-fmi2Status fmi2Reset(fmi2Component c) {
-    ENTER("fmi2Reset", ANY_STATE);
-    set_defaults(m);
-    LOG_EVENT(m, "Reset to the instantiated state with default values.");
-    return fmi2OK;
-}
-
 /* ------------------------------------------------------------------------------------------ */
-/* Getting and setting variable values                                                         */
+/* Getting Real values                                                                         */
 /* ------------------------------------------------------------------------------------------ */
-
-#define GETTABLE (STATE_INITIALIZATION | STATE_STEP_COMPLETE | STATE_TERMINATED | STATE_ERROR | STATE_INSTANTIATED)
 
 fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Real value[]) {
     size_t i;
@@ -607,43 +440,6 @@ fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
     return fmi2OK;
 }
 
-fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Integer value[]) {
-    size_t i;
-    ENTER("fmi2GetInteger", GETTABLE);
-    for (i = 0; i < nvr; i++) {
-#ifdef NO_INTEGER_VARIABLES
-        (void)value;
-        LOG_ERROR(m, "fmi2GetInteger: unknown Integer value reference %u.", (unsigned)vr[i]);
-        return fmi2Error;
-#else
-        if (vr[i] >= N_INTEGER) {
-            LOG_ERROR(m, "fmi2GetInteger: unknown Integer value reference %u.", (unsigned)vr[i]);
-            return fmi2Error;
-        }
-        value[i] = (fmi2Integer)m->s.p[INTEGER_VARIABLES[vr[i]].index];
-#endif
-    }
-    return fmi2OK;
-}
-
-fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Boolean value[]) {
-    ENTER("fmi2GetBoolean", GETTABLE);
-    (void)vr;
-    (void)value;
-    if (nvr == 0) return fmi2OK;
-    LOG_ERROR(m, "fmi2GetBoolean: " STRINGIFY(MODEL_IDENTIFIER) " has no Boolean variables.");
-    return fmi2Error;
-}
-
-fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2String value[]) {
-    ENTER("fmi2GetString", GETTABLE);
-    (void)vr;
-    (void)value;
-    if (nvr == 0) return fmi2OK;
-    LOG_ERROR(m, "fmi2GetString: " STRINGIFY(MODEL_IDENTIFIER) " has no String variables.");
-    return fmi2Error;
-}
-
 /* Check that variable v may take value now; log why not. */
 static int settable(Instance *m, const char *function, const VariableInfo *v, double value) {
     char why[160];
@@ -667,131 +463,23 @@ static int settable(Instance *m, const char *function, const VariableInfo *v, do
     return 1;
 }
 
-#define SETTABLE (STATE_INSTANTIATED | STATE_INITIALIZATION | STATE_STEP_COMPLETE)
-
-fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Real value[]) {
-    size_t i;
-    ENTER("fmi2SetReal", SETTABLE);
-    if (nvr > 0 && (!vr || !value)) return fmi2Error;
-    for (i = 0; i < nvr; i++) { /* check all before changing any */
-        if (vr[i] >= N_REAL) {
-            LOG_ERROR(m, "fmi2SetReal: unknown Real value reference %u.", (unsigned)vr[i]);
-            return fmi2Error;
-        }
-        if (!settable(m, "fmi2SetReal", &REAL_VARIABLES[vr[i]], value[i])) return fmi2Error;
-    }
-    for (i = 0; i < nvr; i++) {
-        const VariableInfo *v = &REAL_VARIABLES[vr[i]];
-        if (v->kind == KIND_INPUT) m->s.u[v->index] = value[i];
-        else m->s.p[v->index] = value[i];
-    }
-    if (nvr > 0) m->y_valid = 0;
-    return fmi2OK;
-}
-
-fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Integer value[]) {
-    size_t i;
-    ENTER("fmi2SetInteger", SETTABLE);
-    for (i = 0; i < nvr; i++) {
-#ifdef NO_INTEGER_VARIABLES
-        (void)value;
-        LOG_ERROR(m, "fmi2SetInteger: unknown Integer value reference %u.", (unsigned)vr[i]);
-        return fmi2Error;
-#else
-        const VariableInfo *v;
-        if (vr[i] >= N_INTEGER) {
-            LOG_ERROR(m, "fmi2SetInteger: unknown Integer value reference %u.", (unsigned)vr[i]);
-            return fmi2Error;
-        }
-        v = &INTEGER_VARIABLES[vr[i]];
-        if (!settable(m, "fmi2SetInteger", v, (double)value[i])) return fmi2Error;
-        if (value[i] < INTEGER_MIN[vr[i]] || value[i] > INTEGER_MAX[vr[i]]) {
-            LOG_ERROR(m, "fmi2SetInteger: %s = %d is outside its allowed range %d..%d.", v->name, (int)value[i],
-                      INTEGER_MIN[vr[i]], INTEGER_MAX[vr[i]]);
-            return fmi2Error;
-        }
-#endif
-    }
-#ifndef NO_INTEGER_VARIABLES
-    for (i = 0; i < nvr; i++) m->s.p[INTEGER_VARIABLES[vr[i]].index] = (double)value[i];
-    if (nvr > 0) m->y_valid = 0;
-    m->fn = functions_for(m->s.p); /* a selector may have changed */
-#endif
-    return fmi2OK;
-}
-
-fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Boolean value[]) {
-    ENTER("fmi2SetBoolean", SETTABLE);
-    (void)vr;
-    (void)value;
-    if (nvr == 0) return fmi2OK;
-    LOG_ERROR(m, "fmi2SetBoolean: " STRINGIFY(MODEL_IDENTIFIER) " has no Boolean variables.");
-    return fmi2Error;
-}
-
-fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2String value[]) {
-    ENTER("fmi2SetString", SETTABLE);
-    (void)vr;
-    (void)value;
-    if (nvr == 0) return fmi2OK;
-    LOG_ERROR(m, "fmi2SetString: " STRINGIFY(MODEL_IDENTIFIER) " has no String variables.");
-    return fmi2Error;
-}
-
 /* ------------------------------------------------------------------------------------------ */
-/* FMU state: get, set, serialize                                                              */
+/* FMU state: the checks of a restored one                                                    */
 /* ------------------------------------------------------------------------------------------ */
-
-#define STATEFUL (STATE_INSTANTIATED | STATE_INITIALIZATION | STATE_STEP_COMPLETE | STATE_TERMINATED | STATE_ERROR)
-
-fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
-    ENTER("fmi2GetFMUstate", STATEFUL);
-    if (!FMUstate) return fmi2Error;
-    if (!*FMUstate) {
-        *FMUstate = allocate(&m->callbacks, 1, sizeof(Snapshot));
-        if (!*FMUstate) {
-            LOG_ERROR(m, "fmi2GetFMUstate: out of memory.");
-            return fmi2Error;
-        }
-    }
-    memcpy(*FMUstate, &m->s, sizeof(Snapshot));
-    return fmi2OK;
-}
 
 /* Check a snapshot, header and values, before it replaces the instance's values; log what is wrong. */
 static int snapshot_ok(Instance *m, const char *function, const Snapshot *s) {
-    char guid[sizeof(s->guid) + 1];
     int i;
 #ifdef N_SELECTORS
     int k;
 #endif
-    if (memcmp(s->magic, SNAPSHOT_MAGIC, sizeof(SNAPSHOT_MAGIC))) {
-        LOG_ERROR(m, "%s: the FMU state is not one of this FMU: it does not start with \"" SNAPSHOT_MAGIC "\".", function);
-        return 0;
-    }
-    if (s->version != SNAPSHOT_VERSION || s->size != sizeof(Snapshot)) {
-        LOG_ERROR(m, "%s: the FMU state is not one of this FMU: version %u and size %u bytes, expected version %u "
-                  "and size %u.", function, (unsigned)s->version, (unsigned)s->size, SNAPSHOT_VERSION,
-                  (unsigned)sizeof(Snapshot));
-        return 0;
-    }
-    if (strncmp(s->guid, MODEL_GUID, sizeof(s->guid))) {
-        memcpy(guid, s->guid, sizeof(s->guid));
-        guid[sizeof(s->guid)] = '\0';
-        LOG_ERROR(m, "%s: the FMU state is not one of this FMU: its GUID is \"%s\", expected " MODEL_GUID ".", function,
-                  guid);
-        return 0;
-    }
+    if (!snapshot_header_ok(m, function, s)) return 0;
     if (s->n_x != N_X || s->n_u != N_U || s->n_p != N_P) {
         LOG_ERROR(m, "%s: the FMU state is not one of this FMU: %d states, %d inputs, %d parameters, expected %d, %d, %d.",
                   function, (int)s->n_x, (int)s->n_u, (int)s->n_p, N_X, N_U, N_P);
         return 0;
     }
-    if (s->model_state != STATE_INSTANTIATED && s->model_state != STATE_INITIALIZATION &&
-        s->model_state != STATE_STEP_COMPLETE && s->model_state != STATE_TERMINATED && s->model_state != STATE_ERROR) {
-        LOG_ERROR(m, "%s: the FMU state holds an invalid model state %d.", function, (int)s->model_state);
-        return 0;
-    }
+    if (!snapshot_model_state_ok(m, function, s)) return 0;
     /* the time: finite, not before the experiment's start, at the start before the first step */
     if (!isfinite(s->time) || !isfinite(s->start_time) || s->time < s->start_time ||
         ((s->model_state & (STATE_INSTANTIATED | STATE_INITIALIZATION)) && s->time != s->start_time)) {
@@ -818,68 +506,6 @@ static int snapshot_ok(Instance *m, const char *function, const Snapshot *s) {
     return 1;
 }
 
-fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate) {
-    ENTER("fmi2SetFMUstate", STATEFUL);
-    if (!FMUstate || !snapshot_ok(m, "fmi2SetFMUstate", (const Snapshot *)FMUstate)) return fmi2Error;
-    memcpy(&m->s, FMUstate, sizeof(Snapshot));
-    /* the parameters may be another instance's: derive what depends on them again */
-    m->fn = functions_for(m->s.p);
-    m->h_lim = step_limit(m);
-    m->y_valid = 0;
-    return fmi2OK;
-}
-
-fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
-    ENTER("fmi2FreeFMUstate", STATEFUL);
-    if (!FMUstate) return fmi2OK;
-    release(&m->callbacks, *FMUstate);
-    *FMUstate = NULL;
-    return fmi2OK;
-}
-
-fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate FMUstate, size_t *size) {
-    ENTER("fmi2SerializedFMUstateSize", STATEFUL);
-    (void)FMUstate;
-    if (!size) return fmi2Error;
-    *size = sizeof(Snapshot);
-    return fmi2OK;
-}
-
-fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate, fmi2Byte serializedState[], size_t size) {
-    ENTER("fmi2SerializeFMUstate", STATEFUL);
-    if (!FMUstate || !serializedState) return fmi2Error;
-    if (size < sizeof(Snapshot)) {
-        LOG_ERROR(m, "fmi2SerializeFMUstate: buffer of %lu bytes, %lu needed.", (unsigned long)size,
-                  (unsigned long)sizeof(Snapshot));
-        return fmi2Error;
-    }
-    memcpy(serializedState, FMUstate, sizeof(Snapshot));
-    return fmi2OK;
-}
-
-fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedState[], size_t size,
-                                   fmi2FMUstate *FMUstate) {
-    Snapshot s;
-    ENTER("fmi2DeSerializeFMUstate", STATEFUL);
-    if (!serializedState || !FMUstate) return fmi2Error;
-    if (size != sizeof(Snapshot)) {
-        LOG_ERROR(m, "fmi2DeSerializeFMUstate: %lu bytes given, a serialized state of this FMU has %lu.",
-                  (unsigned long)size, (unsigned long)sizeof(Snapshot));
-        return fmi2Error;
-    }
-    memcpy(&s, serializedState, sizeof(Snapshot));
-    if (!snapshot_ok(m, "fmi2DeSerializeFMUstate", &s)) return fmi2Error;
-    if (!*FMUstate) {
-        *FMUstate = allocate(&m->callbacks, 1, sizeof(Snapshot));
-        if (!*FMUstate) {
-            LOG_ERROR(m, "fmi2DeSerializeFMUstate: out of memory.");
-            return fmi2Error;
-        }
-    }
-    memcpy(*FMUstate, &s, sizeof(Snapshot));
-    return fmi2OK;
-}
-
 /* ------------------------------------------------------------------------------------------ */
 /* Co-Simulation                                                                               */
 /* ------------------------------------------------------------------------------------------ */
@@ -897,15 +523,7 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2R
         LOG_ERROR(m, "fmi2DoStep belongs to Co-Simulation; this instance is Model Exchange.");
         return fmi2Error;
     }
-    if (!(h > 0.0) || !isfinite(h)) {
-        LOG_ERROR(m, "fmi2DoStep: communicationStepSize = %.16g must be positive and finite.", h);
-        return fmi2Error;
-    }
-    if (!isfinite(currentCommunicationPoint) || fabs(currentCommunicationPoint - m->s.time) > 1e-6 * h) {
-        LOG_ERROR(m, "fmi2DoStep: currentCommunicationPoint = %.16g differs from the FMU's time %.16g by more than 1e-6*h.",
-                  currentCommunicationPoint, m->s.time);
-        return fmi2Error;
-    }
+    if (!step_arguments_ok(m, currentCommunicationPoint, h)) return fmi2Error;
     h_lim = m->h_lim;
     ratio = h / h_lim;
     if (!(h_lim > 0.0) || !isfinite(ratio) || ratio > MAX_SUBSTEPS) {
@@ -938,28 +556,6 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2R
     status = check_limits(m, m->s.x, m->s.time);
     if (status == fmi2Error) m->s.model_state = STATE_ERROR;
     return status;
-}
-
-fmi2Status fmi2CancelStep(fmi2Component c) {
-    ENTER("fmi2CancelStep", ANY_STATE);
-    LOG_ERROR(m, "fmi2CancelStep: fmi2DoStep always completes synchronously; nothing to cancel.");
-    return fmi2Error;
-}
-
-fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
-                                       const fmi2Integer order[], const fmi2Real value[]) {
-    ENTER("fmi2SetRealInputDerivatives", ANY_STATE);
-    (void)vr; (void)nvr; (void)order; (void)value;
-    LOG_ERROR(m, "fmi2SetRealInputDerivatives is not supported (canInterpolateInputs = false).");
-    return fmi2Error;
-}
-
-fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
-                                        const fmi2Integer order[], fmi2Real value[]) {
-    ENTER("fmi2GetRealOutputDerivatives", ANY_STATE);
-    (void)vr; (void)nvr; (void)order; (void)value;
-    LOG_ERROR(m, "fmi2GetRealOutputDerivatives is not supported (maxOutputDerivativeOrder = 0).");
-    return fmi2Error;
 }
 
 /* Forward AD (CasADi's, generated as FN_DIRECTIONAL) of the derivatives and calculated variables
@@ -1003,47 +599,6 @@ fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReferenc
         }
     }
     return fmi2OK;
-}
-
-fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *value) {
-    ENTER("fmi2GetStatus", ANY_STATE);
-    (void)s; (void)value;
-    LOG_ERROR(m, "fmi2GetStatus is not supported: fmi2DoStep never returns fmi2Pending.");
-    return fmi2Error;
-}
-
-fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *value) {
-    ENTER("fmi2GetRealStatus", ANY_STATE);
-    if (s == fmi2LastSuccessfulTime && value) {
-        *value = m->s.time;
-        return fmi2OK;
-    }
-    LOG_ERROR(m, "fmi2GetRealStatus supports fmi2LastSuccessfulTime only.");
-    return fmi2Error;
-}
-
-fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Integer *value) {
-    ENTER("fmi2GetIntegerStatus", ANY_STATE);
-    (void)s; (void)value;
-    LOG_ERROR(m, "fmi2GetIntegerStatus is not supported.");
-    return fmi2Error;
-}
-
-fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boolean *value) {
-    ENTER("fmi2GetBooleanStatus", ANY_STATE);
-    if (s == fmi2Terminated && value) {
-        *value = fmi2False;
-        return fmi2OK;
-    }
-    LOG_ERROR(m, "fmi2GetBooleanStatus supports fmi2Terminated only.");
-    return fmi2Error;
-}
-
-fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2String *value) {
-    ENTER("fmi2GetStringStatus", ANY_STATE);
-    (void)s; (void)value;
-    LOG_ERROR(m, "fmi2GetStringStatus is not supported.");
-    return fmi2Error;
 }
 
 /* ------------------------------------------------------------------------------------------ */
@@ -1159,59 +714,6 @@ fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component c, fmi2Real x_nominal
     }
     memcpy(x_nominal, STATE_NOMINALS, sizeof(STATE_NOMINALS));
     return fmi2OK;
-}
-
-#else /* a Co-Simulation FMU only */
-
-
-#define NOT_MODEL_EXCHANGE(function)                                                              \
-    ENTER(function, ANY_STATE);                                                                   \
-    LOG_ERROR(m, function " belongs to Model Exchange; " STRINGIFY(MODEL_IDENTIFIER) " is a Co-Simulation FMU."); \
-    return fmi2Error
-
-fmi2Status fmi2EnterEventMode(fmi2Component c) { NOT_MODEL_EXCHANGE("fmi2EnterEventMode"); }
-
-fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo *eventInfo) {
-    (void)eventInfo;
-    NOT_MODEL_EXCHANGE("fmi2NewDiscreteStates");
-}
-
-fmi2Status fmi2EnterContinuousTimeMode(fmi2Component c) { NOT_MODEL_EXCHANGE("fmi2EnterContinuousTimeMode"); }
-
-fmi2Status fmi2CompletedIntegratorStep(fmi2Component c, fmi2Boolean noSetFMUStatePriorToCurrentPoint,
-                                       fmi2Boolean *enterEventMode, fmi2Boolean *terminateSimulation) {
-    (void)noSetFMUStatePriorToCurrentPoint; (void)enterEventMode; (void)terminateSimulation;
-    NOT_MODEL_EXCHANGE("fmi2CompletedIntegratorStep");
-}
-
-fmi2Status fmi2SetTime(fmi2Component c, fmi2Real time) {
-    (void)time;
-    NOT_MODEL_EXCHANGE("fmi2SetTime");
-}
-
-fmi2Status fmi2SetContinuousStates(fmi2Component c, const fmi2Real x[], size_t nx) {
-    (void)x; (void)nx;
-    NOT_MODEL_EXCHANGE("fmi2SetContinuousStates");
-}
-
-fmi2Status fmi2GetDerivatives(fmi2Component c, fmi2Real derivatives[], size_t nx) {
-    (void)derivatives; (void)nx;
-    NOT_MODEL_EXCHANGE("fmi2GetDerivatives");
-}
-
-fmi2Status fmi2GetEventIndicators(fmi2Component c, fmi2Real eventIndicators[], size_t ni) {
-    (void)eventIndicators; (void)ni;
-    NOT_MODEL_EXCHANGE("fmi2GetEventIndicators");
-}
-
-fmi2Status fmi2GetContinuousStates(fmi2Component c, fmi2Real x[], size_t nx) {
-    (void)x; (void)nx;
-    NOT_MODEL_EXCHANGE("fmi2GetContinuousStates");
-}
-
-fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component c, fmi2Real x_nominal[], size_t nx) {
-    (void)x_nominal; (void)nx;
-    NOT_MODEL_EXCHANGE("fmi2GetNominalsOfContinuousStates");
 }
 
 #endif /* MODEL_EXCHANGE */

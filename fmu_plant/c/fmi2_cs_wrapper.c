@@ -396,46 +396,36 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
 }
 
 /* ------------------------------------------------------------------------------------------ */
-/* Getting Real values                                                                         */
+/* Values                                                                                      */
 /* ------------------------------------------------------------------------------------------ */
 
-fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Real value[]) {
-    size_t i;
-    ENTER("fmi2GetReal", GETTABLE);
-    if (nvr > 0 && (!vr || !value)) return fmi2Error;
-    for (i = 0; i < nvr; i++) {
-        const VariableInfo *v;
-        if (vr[i] >= N_REAL) {
-            LOG_ERROR(m, "fmi2GetReal: unknown Real value reference %u.", (unsigned)vr[i]);
-            return fmi2Error;
-        }
-        v = &REAL_VARIABLES[vr[i]];
-        switch (v->kind) {
-        case KIND_INPUT: value[i] = m->s.u[v->index]; break;
-        case KIND_PARAMETER: value[i] = m->s.p[v->index]; break;
-        case KIND_CALCULATED:
-            if (update_outputs(m) != fmi2OK) return fmi2Error;
-            value[i] = m->y[v->index];
-            break;
-        case KIND_CONSTANT:
+/* The value of the Real variable v at the current values. */
+static fmi2Status model_value(Instance *m, const VariableInfo *v, double *value) {
+    switch (v->kind) {
+    case KIND_INPUT: *value = m->s.u[v->index]; break;
+    case KIND_PARAMETER: *value = m->s.p[v->index]; break;
+    case KIND_CALCULATED:
+        if (update_outputs(m) != fmi2OK) return fmi2Error;
+        *value = m->y[v->index];
+        break;
+    case KIND_CONSTANT:
 #ifndef NO_CONSTANTS
-            value[i] = CONSTANTS[v->index];
+        *value = CONSTANTS[v->index];
 #endif
-            break;
-        case KIND_STATE: {
-            double x0[N_X];
-            const double *x = current_state(m, x0);
-            if (!x) return fmi2Error;
-            value[i] = x[v->index];
-            break;
-        }
-        case KIND_DERIVATIVE: {
-            double dx[N_X];
-            if (derivatives(m, dx) != fmi2OK) return fmi2Error;
-            value[i] = dx[v->index];
-            break;
-        }
-        }
+        break;
+    case KIND_STATE: {
+        double x0[N_X];
+        const double *x = current_state(m, x0);
+        if (!x) return fmi2Error;
+        *value = x[v->index];
+        break;
+    }
+    case KIND_DERIVATIVE: {
+        double dx[N_X];
+        if (derivatives(m, dx) != fmi2OK) return fmi2Error;
+        *value = dx[v->index];
+        break;
+    }
     }
     return fmi2OK;
 }
@@ -448,14 +438,7 @@ static int settable(Instance *m, const char *function, const VariableInfo *v, do
                   v->kind == KIND_CONSTANT ? "a constant of the build" : "calculated");
         return 0;
     }
-    if (v->kind == KIND_PARAMETER && !(m->s.model_state & (STATE_INSTANTIATED | STATE_INITIALIZATION))) {
-        LOG_ERROR(m, "%s: %s is a fixed parameter and cannot be set after initialisation.", function, v->name);
-        return 0;
-    }
-    if (!isfinite(value)) {
-        LOG_ERROR(m, "%s: refused the non-finite value %g for %s.", function, value, v->name);
-        return 0;
-    }
+    if (!settable_now(m, function, v, value)) return 0;
     if (out_of_range(v, value, why, sizeof(why))) {
         LOG_ERROR(m, "%s: %s = %.9g %s is %s (docs/model.md §2.2).", function, v->name, value, v->unit, why);
         return 0;

@@ -23,7 +23,7 @@
  *
  * What does not depend on the model (logging, the state machine, the values other than Real
  * outputs, the FMU state, the status) is fmi2_wrapper_core.h, shared with fmi2_cs_wrapper.c; this
- * file defines the core's hooks, initialisation, fmi2GetReal and fmi2DoStep.
+ * file defines the core's hooks, initialisation and fmi2DoStep.
  */
 #include <math.h>
 #include <stdarg.h>
@@ -119,19 +119,13 @@ static int snapshot_ok(Instance *m, const char *function, const Snapshot *s) {
     return snapshot_header_ok(m, function, s) && snapshot_model_state_ok(m, function, s);
 }
 
+/* Check that variable v may take value now; log why not. */
 static int settable(Instance *m, const char *function, const VariableInfo *v, double value) {
     if (v->kind == KIND_CALCULATED) {
         LOG_ERROR(m, "%s: %s is calculated and cannot be set.", function, v->name);
         return 0;
     }
-    if (v->kind == KIND_PARAMETER && !(m->s.model_state & (STATE_INSTANTIATED | STATE_INITIALIZATION))) {
-        LOG_ERROR(m, "%s: %s is a fixed parameter and cannot be set after initialisation.", function, v->name);
-        return 0;
-    }
-    if (!isfinite(value)) {
-        LOG_ERROR(m, "%s: refused the non-finite value %g for %s.", function, value, v->name);
-        return 0;
-    }
+    if (!settable_now(m, function, v, value)) return 0;
     if (value < v->min || value > v->max || (v->open_min && value == v->min)) {
         LOG_ERROR(m, "%s: %s = %.17g %s is outside its allowed range [%g, %g].", function, v->name, value, v->unit,
                   v->min, v->max);
@@ -161,23 +155,13 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
     return fmi2OK;
 }
 
-fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Real value[]) {
-    size_t i;
-    ENTER("fmi2GetReal", GETTABLE);
-    if (nvr > 0 && (!vr || !value)) return fmi2Error;
-    for (i = 0; i < nvr; i++) {
-        const VariableInfo *v;
-        if (vr[i] >= N_REAL) {
-            LOG_ERROR(m, "fmi2GetReal: unknown Real value reference %u.", (unsigned)vr[i]);
-            return fmi2Error;
-        }
-        v = &REAL_VARIABLES[vr[i]];
-        if (v->kind == KIND_INPUT) value[i] = m->s.u[v->index];
-        else if (v->kind == KIND_PARAMETER) value[i] = m->s.p[v->index];
-        else {
-            if (update_outputs(m) != fmi2OK) return fmi2Error;
-            value[i] = m->s.y[v->index];
-        }
+/* The value of the Real variable v at the current values. */
+static fmi2Status model_value(Instance *m, const VariableInfo *v, double *value) {
+    if (v->kind == KIND_INPUT) *value = m->s.u[v->index];
+    else if (v->kind == KIND_PARAMETER) *value = m->s.p[v->index];
+    else {
+        if (update_outputs(m) != fmi2OK) return fmi2Error;
+        *value = m->s.y[v->index];
     }
     return fmi2OK;
 }

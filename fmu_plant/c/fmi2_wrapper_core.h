@@ -2,7 +2,7 @@
  * fmi2_cs_wrapper.c (CasADi models) and by fmi2_sampled_wrapper.c (hand-written sampled models).
  *
  * It holds logging, memory, the state machine, instantiation, the experiment's start, termination
- * and reset, the Integer/Boolean/String values and the setting of Real ones, the FMU state's
+ * and reset, getting and setting values, the FMU state's
  * get/set/free/serialize, the status queries and, for a Co-Simulation-only FMU (MODEL_EXCHANGE not
  * defined), the refusal of the Model Exchange functions. The including wrapper defines first
  *
@@ -13,8 +13,8 @@
  *   SNAPSHOT_MAGIC, SNAPSHOT_VERSION and the generated "model_config.h",
  *
  * and, after this file, the functions below marked "defined by the wrapper", then the entry points
- * whose work is the model's: fmi2ExitInitializationMode, fmi2GetReal, fmi2DoStep,
- * fmi2GetDirectionalDerivative (and the Model Exchange functions, if MODEL_EXCHANGE).
+ * whose work is the model's: fmi2ExitInitializationMode, fmi2DoStep, fmi2GetDirectionalDerivative
+ * (and the Model Exchange functions, if MODEL_EXCHANGE).
  */
 #ifndef FMI2_WRAPPER_CORE_H
 #define FMI2_WRAPPER_CORE_H
@@ -37,14 +37,16 @@ typedef enum {
 /* Defined by the wrapper: the instantiated state's values (calls default_snapshot), the work
  * memory of an instance beside its values (allocate_work: 0 if out of memory), the start time of
  * the experiment, what follows from a change of the inputs or parameters (values_changed) or from a
- * restored FMU state (restored), and the checks of a value to set and of an FMU state to restore
- * (0 and a logged error when refused). */
+ * restored FMU state (restored), the value of a Real variable at the current values (model_value:
+ * an input, a parameter or what the model computes from them) and the checks of a value to set
+ * and of an FMU state to restore (0 and a logged error when refused). */
 static void set_defaults(Instance *m);
 static int allocate_work(Instance *m);
 static void release_work(Instance *m);
 static void set_start_time(Instance *m, double start_time);
 static void values_changed(Instance *m);
 static void restored(Instance *m);
+static fmi2Status model_value(Instance *m, const VariableInfo *v, double *value);
 static int settable(Instance *m, const char *function, const VariableInfo *v, double value);
 static int snapshot_ok(Instance *m, const char *function, const Snapshot *s);
 
@@ -271,8 +273,22 @@ fmi2Status fmi2Reset(fmi2Component c) {
 }
 
 /* ------------------------------------------------------------------------------------------ */
-/* Getting and setting variable values (fmi2GetReal is the wrapper's: it evaluates the model)  */
+/* Getting and setting variable values                                                         */
 /* ------------------------------------------------------------------------------------------ */
+
+fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Real value[]) {
+    size_t i;
+    ENTER("fmi2GetReal", GETTABLE);
+    if (nvr > 0 && (!vr || !value)) return fmi2Error;
+    for (i = 0; i < nvr; i++) {
+        if (vr[i] >= N_REAL) {
+            LOG_ERROR(m, "fmi2GetReal: unknown Real value reference %u.", (unsigned)vr[i]);
+            return fmi2Error;
+        }
+        if (model_value(m, &REAL_VARIABLES[vr[i]], &value[i]) != fmi2OK) return fmi2Error;
+    }
+    return fmi2OK;
+}
 
 fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Integer value[]) {
     size_t i;
@@ -309,6 +325,20 @@ fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
     if (nvr == 0) return fmi2OK;
     LOG_ERROR(m, "fmi2GetString: " STRINGIFY(MODEL_IDENTIFIER) " has no String variables.");
     return fmi2Error;
+}
+
+/* The checks of settable that do not depend on the variable's range: a parameter is fixed after
+ * initialisation, a value must be finite. */
+static int settable_now(Instance *m, const char *function, const VariableInfo *v, double value) {
+    if (v->kind == KIND_PARAMETER && !(m->s.model_state & (STATE_INSTANTIATED | STATE_INITIALIZATION))) {
+        LOG_ERROR(m, "%s: %s is a fixed parameter and cannot be set after initialisation.", function, v->name);
+        return 0;
+    }
+    if (!isfinite(value)) {
+        LOG_ERROR(m, "%s: refused the non-finite value %g for %s.", function, value, v->name);
+        return 0;
+    }
+    return 1;
 }
 
 fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Real value[]) {

@@ -8,10 +8,11 @@ equations to generate) and returns their paths by model identifier. For each Cas
 
 1. :func:`fmu_plant.codegen.generate` writes the equations' C, ``model_config.h`` and
    ``modelDescription.xml`` into ``<out_dir>/<id>/``;
-2. the equations (CasADi's C, unused parameters marked by :func:`fmu_plant.codegen.mark_unused_parameters`)
-   and the hand-written wrapper (with ``fmi2_wrapper_core.h``, shared with the sampled wrapper) compile with ``-std=c99 -Wall -Wextra -Wpedantic -Werror``, so the
-   shipped sources are clean under the flags another tool would use, and with
-   ``-O2 -fPIC -ffp-contract=off`` (no fused multiply-add: results reproducible);
+2. the equations (CasADi's C, unused parameters marked by
+   :func:`fmu_plant.codegen.mark_unused_parameters`) and the hand-written wrapper (with
+   ``fmi2_wrapper_core.h``, shared with the sampled wrapper) compile with
+   ``-std=c99 -Wall -Wextra -Wpedantic -Werror``, so the shipped sources are clean under the flags
+   another tool would use, and with ``-O2 -fPIC -ffp-contract=off`` (no fused multiply-add: results reproducible);
 3. the FMU is zipped reproducibly (sorted entries, fixed timestamps) with
    ``modelDescription.xml``, ``binaries/linux64/<id>.so``, ``sources/`` (every C file and header,
    so that FMPy's ``compile`` rebuilds it) and ``documentation/index.html``.
@@ -124,8 +125,8 @@ def _documentation_html(model) -> str:
 
 def source_files(model_id: str) -> list[Path]:
     """Every file the FMU ``model_id`` is built from: the C copied into its ``sources/`` (the
-    wrapper and the core it includes, the model's C files, the FMI headers) and the source of every module of the project
-    that its build runs, whose code, tables and docstrings make its C, ``modelDescription.xml``,
+    wrapper and the core it includes, the model's C files, the FMI headers) and the source of every
+    module of the project that its build runs, whose code, tables and docstrings make its C, ``modelDescription.xml``,
     ``model_config.h`` and ``documentation/index.html``: all of ``fmu_plant`` and, for the
     hand-written models, the ``controller`` package (the law's defaults and docstring) and the
     reference of ``cosim.execution``. tests/fmu/test_build.py checks this against the modules a

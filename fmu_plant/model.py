@@ -91,8 +91,42 @@ class Limit:
     strict: bool = False
 
 
+class VariableTable:
+    """The variable table by role: what :class:`ModelDefinition` and the hand-written models
+    (:class:`fmu_plant.sampled.SampledModel`) both declare over their ``name`` and ``variables``."""
+
+    name: str
+    variables: tuple[Variable, ...]
+
+    def _names(self, *causality: str, variability: tuple[str, ...] | None = None) -> tuple[str, ...]:
+        return tuple(
+            v.name
+            for v in self.variables
+            if v.causality in causality and (variability is None or v.variability in variability)
+        )
+
+    @property
+    def inputs(self) -> tuple[str, ...]:
+        return self._names("input")
+
+    @property
+    def parameters(self) -> tuple[str, ...]:
+        """Parameters settable by the user (causality parameter), in table order = ``p``."""
+        return self._names("parameter")
+
+    def variable(self, name: str) -> Variable:
+        for v in self.variables:
+            if v.name == name:
+                return v
+        raise KeyError(f"{self.name} has no variable {name!r}")
+
+    def defaults(self) -> dict[str, float]:
+        """Default values of the parameters, by name."""
+        return {n: float(self.variable(n).start) for n in self.parameters}  # type: ignore[arg-type]
+
+
 @dataclass
-class ModelDefinition:
+class ModelDefinition(VariableTable):
     """Variable table and symbolic equations of one FMU."""
 
     name: str
@@ -118,23 +152,7 @@ class ModelDefinition:
     #: Whether the FMU offers Model Exchange too (then every state needs its two variables).
     model_exchange: bool = False
 
-    # -- the variable table, by role -------------------------------------------------------
-    def _names(self, *causality: str, variability: tuple[str, ...] | None = None) -> tuple[str, ...]:
-        return tuple(
-            v.name
-            for v in self.variables
-            if v.causality in causality and (variability is None or v.variability in variability)
-        )
-
-    @property
-    def inputs(self) -> tuple[str, ...]:
-        return self._names("input")
-
-    @property
-    def parameters(self) -> tuple[str, ...]:
-        """Parameters settable by the user (causality parameter), in table order = ``p``."""
-        return self._names("parameter")
-
+    # -- the variable table, by role (inputs, parameters, variable, defaults: VariableTable) ----
     @property
     def calculated(self) -> tuple[str, ...]:
         """Outputs, then continuous locals: the rows of ``outputs(x, u, p)``; a local that is only a
@@ -172,16 +190,6 @@ class ModelDefinition:
     @property
     def constants(self) -> tuple[Variable, ...]:
         return tuple(v for v in self.variables if v.variability == "constant")
-
-    def variable(self, name: str) -> Variable:
-        for v in self.variables:
-            if v.name == name:
-                return v
-        raise KeyError(f"{self.name} has no variable {name!r}")
-
-    def defaults(self) -> dict[str, float]:
-        """Default values of the parameters, by name."""
-        return {n: float(self.variable(n).start) for n in self.parameters}  # type: ignore[arg-type]
 
     def parameter_vector(self, overrides: dict[str, float] | None = None) -> list[float]:
         """``p`` in table order from the defaults and ``overrides`` (unknown names refused)."""

@@ -2,11 +2,13 @@
 
 Both are FMI 2.0 Co-Simulation FMUs made of the generic sampled wrapper
 ``fmu_plant/c/fmi2_sampled_wrapper.c`` (see its header for the step semantics; what it shares with
-the CasADi wrapper is in ``fmu_plant/c/fmi2_wrapper_core.h``) and one model C file. What the CasADi models get from :mod:`fmu_plant.codegen` these get too, from the same code:
-the variable table (:class:`~fmu_plant.model.Variable`) generates ``modelDescription.xml``, the
-value-reference tables of ``model_config.h`` and the documentation page; the only difference is
-that the direct feedthrough is declared in the table (:attr:`SampledModel.dependencies`), read
-from the C, since there is no symbolic expression to differentiate.
+the CasADi wrapper is in ``fmu_plant/c/fmi2_wrapper_core.h``) and one model C file. What the CasADi
+models get from :mod:`fmu_plant.codegen` these get too, from the same code: the variable table
+(:class:`~fmu_plant.model.Variable`, by role :class:`~fmu_plant.model.VariableTable`) generates
+``modelDescription.xml``, the value-reference tables of ``model_config.h`` and the documentation
+page; the only difference is that the direct feedthrough is declared in the table
+(:attr:`SampledModel.dependencies`), read from the C, since there is no symbolic expression to
+differentiate.
 
 ``PaperReference`` (no inputs)
     ``y_ref`` and its first three derivatives, the paper's position reference
@@ -31,7 +33,7 @@ from functools import lru_cache
 from pathlib import Path
 
 from . import codegen, physics
-from .model import Variable
+from .model import Variable, VariableTable
 
 PACKAGE_DIR = Path(__file__).parent
 WRAPPER_SOURCE = PACKAGE_DIR / "c" / "fmi2_sampled_wrapper.c"
@@ -42,7 +44,7 @@ SENSING_TYPES = {0: "ideal", 1: "differentiator", 2: "linear"}
 
 
 @dataclass(frozen=True)
-class SampledModel:
+class SampledModel(VariableTable):
     """Variable table, declared dependencies and C sources of one hand-written FMU.
 
     ``dependencies`` gives, for each output, the inputs and parameters it depends on at the
@@ -83,17 +85,6 @@ class SampledModel:
                   else "Evaluated at the FMU's time")
         return f"FMI 2.0 Co-Simulation, built by fmu_plant from hand-written C (fmu_plant.sampled). {timing}."
 
-    def _names(self, causality: str) -> tuple[str, ...]:
-        return tuple(v.name for v in self.variables if v.causality == causality)
-
-    @property
-    def inputs(self) -> tuple[str, ...]:
-        return self._names("input")
-
-    @property
-    def parameters(self) -> tuple[str, ...]:
-        return self._names("parameter")
-
     @property
     def calculated(self) -> tuple[str, ...]:
         return self._names("output")
@@ -101,12 +92,6 @@ class SampledModel:
     @property
     def constants(self) -> tuple[Variable, ...]:
         return ()
-
-    def variable(self, name: str) -> Variable:
-        return next(v for v in self.variables if v.name == name)
-
-    def defaults(self) -> dict[str, float]:
-        return {n: float(self.variable(n).start) for n in self.parameters}  # type: ignore[arg-type]
 
     def output_dependencies(self) -> dict[str, list[str]]:
         return {n: [d for d in self.dependencies[n] if d in self.inputs] for n in self.calculated}

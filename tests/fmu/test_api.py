@@ -220,3 +220,30 @@ def test_co_simulation_directional_derivative_matches_the_model_structure(bench_
     dp_P = inst.fmu.getDirectionalDerivative([inst.vr["a"]], [inst.vr["p_P"]], [1.0])[0]
     assert dp_P == pytest.approx(0.0045 / 3.4, rel=1e-12)  # a = (S*(p_P - p_N) - ...)/M
     inst.free()
+
+
+@pytest.mark.parametrize("model_id", ["ElectropneumaticBench", "LoadForcePID", "PaperReference",
+                                      "SlidingModeController"])
+def test_every_fmu_has_the_shared_core(fmus, model_id):
+    """fmu_plant/c/fmi2_wrapper_core.h serves both wrappers: each FMU accepts the log categories its
+    modelDescription.xml declares, logs its reset, names what is wrong with a foreign FMU state and
+    refuses NULL arrays."""
+    inst = Instance(fmus[model_id])
+    declared = [c.name for c in inst.md.logCategories]
+    assert set(declared) == {"logStatusWarning", "logStatusError", "logEvents"}
+    inst.fmu.setDebugLogging(True, declared)
+    with pytest.raises(FMICallException):
+        inst.fmu.setDebugLogging(True, ["logAll"])
+    assert inst.errors()[-1] == 'fmi2SetDebugLogging: unknown log category "logAll".'
+    state = inst.fmu.getFMUstate()
+    blob = bytearray(inst.fmu.serializeFMUstate(state))
+    inst.fmu.freeFMUstate(state)
+    blob[8] ^= 0xFF  # the version field
+    with pytest.raises(FMICallException):
+        inst.fmu.deSerializeFMUstate(bytes(blob))
+    assert "fmi2DeSerializeFMUstate: the FMU state is not one of this FMU: version" in inst.errors()[-1]
+    with pytest.raises(FMICallException):
+        inst.fmu.fmi2GetInteger(inst.fmu.component, None, 1, None)
+    inst.fmu.reset()
+    assert inst.log[-1] == (0, "logEvents", "Reset to the instantiated state with default values.")
+    inst.free()

@@ -2,9 +2,9 @@
  * fmi2_cs_wrapper.c (CasADi models) and by fmi2_sampled_wrapper.c (hand-written sampled models).
  *
  * It holds logging, memory, the state machine, instantiation, the experiment's start, termination
- * and reset, getting and setting values, the FMU state's
- * get/set/free/serialize, the status queries and, for a Co-Simulation-only FMU (MODEL_EXCHANGE not
- * defined), the refusal of the Model Exchange functions. The including wrapper defines first
+ * and reset, getting and setting values, the FMU state's get/set/free/serialize, the status
+ * queries and, for a Co-Simulation-only FMU (MODEL_EXCHANGE not defined), the refusal of the Model
+ * Exchange functions. The including wrapper defines first (the C standard headers included)
  *
  *   VariableInfo (kind, index, name, unit, ...; KIND_INPUT, KIND_PARAMETER among its kinds),
  *   Snapshot     (magic[8], version, size, guid[48], model_state, time, u[], p[]: what an FMU
@@ -15,6 +15,9 @@
  * and, after this file, the functions below marked "defined by the wrapper", then the entry points
  * whose work is the model's: fmi2ExitInitializationMode, fmi2DoStep, fmi2GetDirectionalDerivative
  * (and the Model Exchange functions, if MODEL_EXCHANGE).
+ *
+ * A snapshot's layout is the wrapper's, with its own SNAPSHOT_MAGIC and SNAPSHOT_VERSION; the core
+ * copies it whole and checks its header (magic, version, size, GUID) and model state.
  */
 #ifndef FMI2_WRAPPER_CORE_H
 #define FMI2_WRAPPER_CORE_H

@@ -15,8 +15,8 @@ Where it cannot help, the run draws its figures itself, as any other caller of
 :func:`~cosim.execution.run.run_scenario` does: no ``fork`` (Windows), another thread alive, a
 command other than ``run``, or the drawing process gone (killed, out of memory) before it answered.
 It ignores Ctrl-C (the run decides, and on an interrupt stops it and its child, removing their
-temporary files) and leaves by ``os._exit``; a run that ends without figures closes the pipe at exit,
-which ends it.
+temporary files) and leaves by ``os._exit``; a command that ends without figures (no plots asked,
+bad input) stops it at once (:func:`dismiss`).
 """
 
 from __future__ import annotations
@@ -110,7 +110,7 @@ def start(argv: Sequence[str]) -> None:
     os.close(to_drawer)
     os.close(from_drawer)
     _DRAWER = _Drawer(pid, from_run, to_run)
-    atexit.register(_close)
+    atexit.register(dismiss)  # a command that ends without figures (bad input, say) need not wait for it
 
 
 def running() -> bool:
@@ -150,16 +150,6 @@ def dismiss() -> None:
             os.killpg(drawer.pid, signal.SIGKILL)
         except ProcessLookupError:
             pass
-        drawer.reap()
-
-
-def _close() -> None:
-    """At exit without figures: closing the pipe ends the drawing process."""
-    global _DRAWER
-    drawer, _DRAWER = _DRAWER, None
-    if drawer is not None:
-        os.close(drawer.send)
-        os.close(drawer.receive)
         drawer.reap()
 
 

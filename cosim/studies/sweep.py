@@ -210,8 +210,12 @@ def write_run(folder: Path, run: Run, result: dict[str, Any]) -> dict[str, Any]:
     folder.mkdir(parents=True, exist_ok=True)
     metrics = result["metrics"]
     files = dict(result.get("files") or {})
-    files.setdefault("scenario.yaml", yaml.safe_dump(run.data, sort_keys=False).encode())
-    files.setdefault("metrics.json", (json.dumps(metrics, indent=2) + "\n").encode())
+    # made here only when missing (setdefault would make them for every run: Python's YAML emitter
+    # was most of the client's time per run, the bound of a large cluster, docs/sweeps.md)
+    if "scenario.yaml" not in files:
+        files["scenario.yaml"] = yaml.dump(run.data, Dumper=sc.SAFE_DUMPER, sort_keys=False).encode()
+    if "metrics.json" not in files:
+        files["metrics.json"] = (json.dumps(metrics, indent=2) + "\n").encode()
     for trace in TRACE_FILES.values():
         if trace not in files and (folder / trace).exists():
             (folder / trace).unlink()  # an older run's trace would not match these metrics

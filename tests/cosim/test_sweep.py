@@ -193,6 +193,23 @@ def test_a_run_that_raises_is_recorded_as_failed_with_its_reason(tmp_path):
     assert json.loads((tmp_path / "run" / "metrics.json").read_text())["status"] == "failed"
 
 
+
+def test_the_client_writes_a_worker_s_files_as_they_came_and_makes_only_the_missing_ones(tmp_path, monkeypatch):
+    import yaml
+
+    data = {"name": "one", "duration": 0.1}
+    run = sw.Run(0, "one", {}, data, sw.scenario_hash(data))
+    emitted = []
+    dump_all = yaml.dump_all  # what yaml.dump and yaml.safe_dump both call
+    monkeypatch.setattr(yaml, "dump_all", lambda *a, **k: emitted.append(a) or dump_all(*a, **k))
+    metrics = {"status": "ok", "energy": 1.0}
+    sent = {"scenario.yaml": b"name: one\n", "metrics.json": b"{}\n"}
+    sw.write_run(tmp_path / "whole", run, {"metrics": metrics, "files": sent})
+    assert {n: (tmp_path / "whole" / n).read_bytes() for n in sent} == sent and not emitted
+    sw.write_run(tmp_path / "bare", run, {"metrics": metrics})  # a run that never reached a worker
+    assert yaml.safe_load((tmp_path / "bare" / "scenario.yaml").read_text()) == data and len(emitted) == 1
+    assert json.loads((tmp_path / "bare" / "metrics.json").read_text()) == metrics
+
 # ------------------------------------------------------------------------------------------
 # Runs (need the FMUs)
 # ------------------------------------------------------------------------------------------

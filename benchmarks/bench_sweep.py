@@ -4,8 +4,9 @@
 
 The sweep is ``scenarios/sweeps/eps-bands.yaml`` (the switching law over a 4 x 4 grid of its bands)
 with its runs cut to ``--duration`` seconds. Measured in one invocation, each figure the median of
-``--reps`` repetitions, each sweep into a fresh folder (the machine is shared: the load average is
-printed before and after):
+``--reps`` repetitions, each sweep into a fresh folder, the one-way and two-way figures of each
+comparison alternated within each repetition (the machine is shared and a VM's speed drifts from
+minute to minute: the load average is printed before and after):
 
 * the ceiling: one ``cosim run`` loop's rate, 1 / the median master loop (``wall_s``) of the
   sweep's runs run one after the other in this process;
@@ -13,8 +14,9 @@ printed before and after):
   (``run_scenario``, one after the other) in one child process, against the same runs split
   between two child processes started together (each warmed by a run first): what two cores give
   two plain loops, against which the 2-worker speed-up of Dask is judged;
-* warm cluster: a ``LocalCluster`` of 1, then 2 single-threaded workers, warmed by one sweep
-  (imports, FMUs installed, C kernels compiled), then ``run_sweep(..., scheduler=address)``: the
+* warm cluster: a ``LocalCluster`` of 1 and one of 2 single-threaded workers, both up at once and
+  each warmed by one sweep (imports, FMUs installed, C kernels compiled), then
+  ``run_sweep(..., scheduler=address)`` on each in turn, once per repetition: the
   runs' part (``SweepResult.wall_s``: pool, probe, batches, files written by the client), and the
   call whole (planning, table and plots included); runs per second per worker as a fraction of
   the ceiling;
@@ -129,17 +131,22 @@ def machine_ceiling(path: Path, reps: int) -> dict:
     """The sweep's runs as plain loops in one process and in two side by side: the medians over
     ``reps`` of the time for all of them (two processes: the later one to finish) and of the
     master loops."""
-    alone = [side_by_side(path, 1) for _ in range(reps)]
-    pair = [side_by_side(path, 2) for _ in range(reps)]
+    alone, pair = [], []
+    for _ in range(reps):  # alternated: a machine whose speed drifts affects both alike
+        alone.append(side_by_side(path, 1))
+        pair.append(side_by_side(path, 2))
     return {"alone_s": statistics.median(f[0]["wall_s"] for f in alone),
             "pair_s": statistics.median(max(c["wall_s"] for c in f) for f in pair),
             "loop_alone_s": statistics.median(x for f in alone for x in f[0]["loops_s"]),
             "loop_pair_s": statistics.median(x for f in pair for c in f for x in c["loops_s"])}
 
 
-def warm_cluster(path: Path, workers: int, reps: int, tmp: Path) -> dict:
-    """The runs' part and the whole call of ``reps`` sweeps on a warm cluster of ``workers``; with
-    the costs behind the projection measured on it."""
+def warm_clusters(path: Path, sizes: tuple[int, ...], reps: int, tmp: Path) -> dict[int, dict]:
+    """The runs' part and the whole call of ``reps`` sweeps on a warm cluster of each size in
+    ``sizes``, all up at once and used in turn, one sweep each per repetition (a machine whose
+    speed drifts, as a shared VM's does from minute to minute, then weighs on every size alike);
+    with the costs behind the projection measured on the largest."""
+    import contextlib
     import logging
 
     from distributed import LocalCluster
@@ -147,50 +154,60 @@ def warm_cluster(path: Path, workers: int, reps: int, tmp: Path) -> dict:
     from cosim.studies import cluster as cl
     from cosim.studies.sweep import plan, run_sweep, write_run
 
-    with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
-                      dashboard_address="127.0.0.1:0", silence_logs=logging.ERROR) as cluster:
-        address = cluster.scheduler_address
-        run_sweep(path, tmp / f"warm-{workers}", scheduler=address, progress=False)
-        runs_s, call_s = [], []
+    with contextlib.ExitStack() as stack:
+        address = {n: stack.enter_context(LocalCluster(
+            n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
+            dashboard_address="127.0.0.1:0", silence_logs=logging.ERROR)).scheduler_address for n in sizes}
+        for n in sizes:
+            run_sweep(path, tmp / f"warm-{n}", scheduler=address[n], progress=False)
+        runs_s: dict[int, list[float]] = {n: [] for n in sizes}
+        call_s: dict[int, list[float]] = {n: [] for n in sizes}
         for rep in range(reps):
-            t0 = time.perf_counter()
-            result = run_sweep(path, tmp / f"w{workers}-{rep}", scheduler=address, progress=False)
-            call_s.append(time.perf_counter() - t0)
-            runs_s.append(result.wall_s)
-            assert result.ok == len(result.rows), result.rows
-        figures = {"runs_s": statistics.median(runs_s), "call_s": statistics.median(call_s),
-                   "n_runs": len(result.rows)}
+            for n in sizes:
+                t0 = time.perf_counter()
+                result = run_sweep(path, tmp / f"w{n}-{rep}", scheduler=address[n], progress=False)
+                call_s[n].append(time.perf_counter() - t0)
+                runs_s[n].append(result.wall_s)
+                assert result.ok == len(result.rows), result.rows
+        figures = {n: {"runs_s": statistics.median(runs_s[n]), "call_s": statistics.median(call_s[n]),
+                       "n_runs": len(result.rows)} for n in sizes}
+        f = figures[max(sizes)]
         runs = plan(path)[1]
-        with cl.open_pool(address) as pool:
+        with cl.open_pool(address[max(sizes)]) as pool:
             results = dict(pool.map([r.data for r in runs], want=("files",)))
-            figures["overhead_s"] = statistics.median(results[i]["total_s"] - results[i]["metrics"]["wall_s"]
-                                                      for i in results)
-            figures["loop_s"] = statistics.median(results[i]["metrics"]["wall_s"] for i in results)
+            f["overhead_s"] = statistics.median(results[i]["total_s"] - results[i]["metrics"]["wall_s"]
+                                                for i in results)
+            f["loop_s"] = statistics.median(results[i]["metrics"]["wall_s"] for i in results)
             round_trips = []
             for _ in range(30):
                 t0 = time.perf_counter()
                 pool.client.submit(cl.run_batch, [], ("files",), pool.digest, pure=False).result()
                 round_trips.append(time.perf_counter() - t0)
-            figures["task_s"] = statistics.median(round_trips)
-        t0 = time.perf_counter()
-        for i, run in enumerate(runs):
-            write_run(tmp / f"client-{workers}" / run.hash, run, results[i])
-        figures["client_s"] = (time.perf_counter() - t0) / len(runs)
+            f["task_s"] = statistics.median(round_trips)
+        writes = []
+        for rep in range(5):  # the median of 5 passes over the runs: one pass is 16 short calls
+            t0 = time.perf_counter()
+            for i, run in enumerate(runs):
+                write_run(tmp / f"client-{rep}" / run.hash, run, results[i])
+            writes.append((time.perf_counter() - t0) / len(runs))
+        f["client_s"] = statistics.median(writes)
     return figures
 
 
-def whole_command(path: Path, workers: int, reps: int, tmp: Path) -> float:
-    """Median wall time of ``cosim sweep --workers N`` in a child process, into fresh folders."""
-    times = []
+def whole_commands(path: Path, sizes: tuple[int, ...], reps: int, tmp: Path) -> dict[int, float]:
+    """Median wall time of ``cosim sweep --workers N`` in a child process, into fresh folders, for
+    each N in ``sizes``, alternated within each repetition."""
+    times: dict[int, list[float]] = {n: [] for n in sizes}
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     for rep in range(reps):
-        t0 = time.perf_counter()
-        proc = subprocess.run([sys.executable, "-m", "cosim", "sweep", str(path), "--workers", str(workers),
-                               "--out", str(tmp / f"cmd-{workers}-{rep}")], capture_output=True, text=True,
-                              env=env, timeout=900)
-        times.append(time.perf_counter() - t0)
-        assert proc.returncode == 0, proc.stderr
-    return statistics.median(times)
+        for n in sizes:
+            t0 = time.perf_counter()
+            proc = subprocess.run([sys.executable, "-m", "cosim", "sweep", str(path), "--workers", str(n),
+                                   "--out", str(tmp / f"cmd-{n}-{rep}")], capture_output=True, text=True,
+                                  env=env, timeout=900)
+            times[n].append(time.perf_counter() - t0)
+            assert proc.returncode == 0, proc.stderr
+    return {n: statistics.median(t) for n, t in times.items()}
 
 
 def projection(f: dict, n_steps: int) -> list[str]:
@@ -231,8 +248,8 @@ def main() -> None:
         print(f"{len(walls)} runs of {args.duration:g} s ({n_steps} steps); ceiling (one cosim run loop): "
               f"{rate:.1f} runs/s (median master loop {statistics.median(walls) * 1e3:.1f} ms)")
         machine = machine_ceiling(path, args.reps)
-        warm = {n: warm_cluster(path, n, args.reps, tmp) for n in (1, 2)}
-        cmd = {n: whole_command(path, n, args.reps, tmp) for n in (1, 2)}
+        warm = warm_clusters(path, (1, 2), args.reps, tmp)
+        cmd = whole_commands(path, (1, 2), args.reps, tmp)
         print(f"{'':<34}{'1 worker':>12}{'2 workers':>12}{'speed-up':>10}")
         rows = [("warm cluster, the runs", "runs_s"), ("warm cluster, the call (+plots)", "call_s")]
         for label, key in rows:

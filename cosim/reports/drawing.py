@@ -13,7 +13,8 @@ second core) and answers with the files written, or with the error that stopped 
 
 Where it cannot help, the run draws its figures itself, as any other caller of
 :func:`~cosim.execution.run.run_scenario` does: no ``fork`` (Windows), another thread alive, a
-command other than ``run``, or the drawing process gone (killed, out of memory) before it answered.
+command other than ``run``, or the drawing process gone (killed, out of memory) or silent for
+:data:`ANSWER_TIMEOUT_S` (stopped, hung: it is then stopped for good) before it answered.
 It ignores Ctrl-C (the run decides, and on an interrupt stops it and its child, removing their
 temporary files) and leaves by ``os._exit``; a command that ends without figures (no plots asked,
 bad input) stops it at once (:func:`dismiss`).
@@ -24,9 +25,11 @@ from __future__ import annotations
 import atexit
 import os
 import pickle
+import select
 import signal
 import sys
 import threading
+import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -38,6 +41,9 @@ if TYPE_CHECKING:
 #: The figures' shapes built ahead (see :func:`cosim.reports.plots.prepare`): a single panel, and the
 #: overview of four panels that the paper's laws with an exponent get.
 SHAPES = ((1, 2.9), (4, 1.9))
+#: How long the run waits for the drawing process's answer (s): the figures take about a second;
+#: one that has not answered by then is taken as hung, stopped, and the run draws them itself.
+ANSWER_TIMEOUT_S = 120.0
 
 
 class FigureError(RuntimeError):
@@ -50,19 +56,38 @@ class _Drawer:
     send: int  #: the pipe to it: the run's figures, then closed
     receive: int  #: the pipe from it: its answer, then closed
 
-    def ask(self, message: bytes) -> tuple[str, object] | None:
-        """Send ``message``, wait for the answer; None if the process died without one."""
+    def ask(self, message: bytes, timeout: float) -> tuple[str, object] | None:
+        """Send ``message``, wait for the answer; None if the process died without one. Raises
+        TimeoutError if it has not answered within ``timeout`` seconds (stopped, or hung)."""
+        deadline = time.monotonic() + timeout
+
+        def wait(readable: list[int], writable: list[int]) -> None:
+            if not any(select.select(readable, writable, [], max(0.0, deadline - time.monotonic()))[:2]):
+                raise TimeoutError(f"the drawing process did not answer within {timeout:g} s")
+
         try:
+            os.set_blocking(self.send, False)
             view = memoryview(message)
             while view:
-                view = view[os.write(self.send, view):]
+                wait([], [self.send])
+                try:
+                    view = view[os.write(self.send, view):]
+                except BlockingIOError:
+                    continue
         except BrokenPipeError:
             pass  # it is gone: its answer is empty
         finally:
             os.close(self.send)
-        with os.fdopen(self.receive, "rb") as answers:
-            answer = answers.read()
+        parts = []
+        with os.fdopen(self.receive, "rb", buffering=0) as answers:
+            while True:
+                wait([answers.fileno()], [])
+                part = answers.read(1 << 16)
+                if not part:
+                    break
+                parts.append(part)
         self.reap()
+        answer = b"".join(parts)
         try:
             return pickle.loads(answer) if answer else None
         except (pickle.UnpicklingError, EOFError):
@@ -72,14 +97,20 @@ class _Drawer:
         """Kill it and its child (its own process group) and remove the temporary files they left."""
         from .plots import FIGURES
 
-        try:
-            os.killpg(self.pid, signal.SIGKILL)
-        except ProcessLookupError:
-            pass
-        self.reap()
+        self.kill()
         for name in FIGURES:
             for tmp in out.glob(f".{name}.*.part"):
                 tmp.unlink(missing_ok=True)
+
+    def kill(self) -> None:
+        """SIGKILL to its process group (it and the child it forks), and to it alone in case it was
+        stopped before it made that group; then reap it."""
+        for send in (os.killpg, os.kill):
+            try:
+                send(self.pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+        self.reap()
 
     def reap(self) -> None:
         try:
@@ -127,11 +158,15 @@ def draw(data: FigureData, out: Path, fmt: str) -> list[Path]:
     if drawer is None:
         return paper_figures(data, out, fmt)
     try:
-        answer = drawer.ask(pickle.dumps((data, str(out), fmt), protocol=pickle.HIGHEST_PROTOCOL))
+        answer = drawer.ask(pickle.dumps((data, str(out), fmt), protocol=pickle.HIGHEST_PROTOCOL),
+                            ANSWER_TIMEOUT_S)
+    except TimeoutError:  # hung (or stopped): stop it, draw them here
+        drawer.stop(out)
+        answer = None
     except BaseException:  # Ctrl-C or SIGTERM while it draws: stop it, leave no half-written file
         drawer.stop(out)
         raise
-    if answer is None:  # it died: draw them here
+    if answer is None:  # it died or hung: draw them here
         return paper_figures(data, out, fmt)
     kind, value = answer
     if kind == "error":
@@ -146,11 +181,7 @@ def dismiss() -> None:
     if drawer is not None:
         os.close(drawer.send)
         os.close(drawer.receive)
-        try:
-            os.killpg(drawer.pid, signal.SIGKILL)
-        except ProcessLookupError:
-            pass
-        drawer.reap()
+        drawer.kill()
 
 
 def _serve(receive: int, send: int) -> None:

@@ -346,6 +346,28 @@ def test_a_drawing_process_that_died_leaves_the_figures_to_the_run(tmp_path):
         "files": [f"{name}.svg" for name in plots.FIGURES]}
 
 
+
+def a_hung_drawing_process(folder: str) -> dict:
+    import signal
+    import time
+
+    from cosim.reports import drawing
+
+    drawing.start(["run"])
+    pid = drawing._DRAWER.pid
+    os.kill(pid, signal.SIGSTOP)  # alive, but it will never answer
+    drawing.ANSWER_TIMEOUT_S = 1.0
+    stub_figures()
+    t0 = time.monotonic()
+    files = drawing.draw(reduced_data(), Path(folder), "svg")
+    return {"files": [p.name for p in files], "reaped": reaped(pid), "waited": time.monotonic() - t0}
+
+
+def test_a_hung_drawing_process_is_stopped_and_the_run_draws_the_figures(tmp_path):
+    report = in_a_new_interpreter("a_hung_drawing_process", tmp_path)
+    assert report["files"] == [f"{name}.svg" for name in plots.FIGURES] and report["reaped"]
+    assert 1.0 <= report["waited"] < 30
+
 def a_failing_drawing_process(folder: str) -> dict:
     from cosim.reports import drawing
 

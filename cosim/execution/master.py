@@ -79,6 +79,10 @@ def controller_error(controller: Controller, t: float | None, k: int, why: str) 
     return exc
 
 
+#: The field types of a ControlOutput every field of which is a float (the laws' usual output).
+_ALL_FLOATS = (float,) * len(ControlOutput._fields)
+
+
 def bad_output(out: object) -> str | None:
     """Why ``out``, returned by a controller's ``step``, is not a :class:`ControlOutput` of
     numbers (``TypeError: ...``), or ``None`` if it is one."""
@@ -472,7 +476,10 @@ class Master:
                             out = control_step(t, Measurement._make(measure(bus)), Reference._make(ref_rows[k - k0]))
                         except Exception as exc:  # a user controller's error: the steps before it are kept
                             raise controller_error(ctrl.controller, t, k, f"{type(exc).__name__}: {exc}") from exc
-                        if (why := bad_output(out)) is not None:
+                        # the usual output (every field a float) is taken without bad_output's
+                        # per-field checks, which cost more than the rest of this step's Python
+                        usual = type(out) is ControlOutput and tuple(map(type, out)) == _ALL_FLOATS
+                        if not usual and (why := bad_output(out)) is not None:
                             raise controller_error(ctrl.controller, t, k, why)
                         bus[c0:c1] = out
                     else:

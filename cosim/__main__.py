@@ -1,17 +1,27 @@
 """``python -m cosim`` is the ``cosim`` command."""
 
+import gc
 import sys
 
 
 def main() -> int:
     """The ``cosim`` command (the console script): a ``cosim run`` first forks the process that
-    will draw its figures, before the modules load (:mod:`cosim.reports.drawing`)."""
+    will draw its figures, before the modules load (:mod:`cosim.reports.drawing`).
+
+    When the command is done, the objects it made are frozen out of the garbage collector
+    (``gc.freeze``): the interpreter's exit then skips the full collections of everything the
+    command imported (numpy, CasADi, pydantic, Dask: about 0.45 s of a ``cosim sweep`` on this
+    project's machine, docs/performance.md). The exit still joins the threads, runs the ``atexit``
+    handlers and frees what is not in a reference cycle; the command's files are all closed by then."""
     from .reports import drawing
 
     drawing.start(sys.argv[1:])
     from .cli import main as cli_main
 
-    return cli_main()
+    try:
+        return cli_main()
+    finally:
+        gc.freeze()
 
 
 if __name__ == "__main__":

@@ -442,11 +442,38 @@ def _probe_all(client, digest: str, timeout: float) -> tuple[dict[str, str], dic
     return serving, refused
 
 
+#: the threads closing pools opened with ``close_later`` (see :func:`wait_closed`)
+_CLOSING: list[threading.Thread] = []
+
+
+def _close(client, cluster) -> None:
+    """Close a pool's client, then its local cluster (if it started one)."""
+    try:
+        client.close()
+    finally:
+        if cluster is not None:
+            cluster.close()
+
+
+def _close_quietly(client, cluster) -> None:
+    with contextlib.suppress(Exception):  # closing is not a result: a failure to close says nothing of the runs
+        _close(client, cluster)
+
+
+def wait_closed(timeout: float | None = None) -> None:
+    """Wait for the pools opened with ``close_later`` to be closed (their workers stopped)."""
+    while _CLOSING:
+        _CLOSING.pop().join(timeout)
+
+
 @contextlib.contextmanager
 def open_pool(scheduler: str | None = None, workers: int | None = None, timeout: float = 60.0,
-              fmu_dir: str | Path | None = None) -> Iterator[Pool]:
+              fmu_dir: str | Path | None = None, close_later: bool = False) -> Iterator[Pool]:
     """A :class:`Pool` on ``scheduler`` or on a local cluster of ``workers`` single-threaded
-    processes (default: one per core); see the module docstring. Closes what it opened."""
+    processes (default: one per core); see the module docstring. Closes what it opened: at once,
+    or with ``close_later`` on a thread (a local cluster's workers take a few tenths of a second
+    to stop, time the caller can spend drawing), which :func:`wait_closed` joins and which the
+    interpreter waits for at exit (it is not a daemon), so no worker outlives the command."""
     import logging
 
     from distributed import Client, LocalCluster
@@ -482,6 +509,9 @@ def open_pool(scheduler: str | None = None, workers: int | None = None, timeout:
         serving, refused = _probe_all(client, bundle.digest, timeout)
         yield Pool(client, where, bundle.digest, serving, refused)
     finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()
+        if close_later:
+            closing = threading.Thread(target=_close_quietly, args=(client, cluster), name="cosim-close-pool")
+            closing.start()
+            _CLOSING.append(closing)
+        else:
+            _close(client, cluster)

@@ -44,7 +44,7 @@ from .. import scenario as sc
 from ..execution.files import atomic_write
 from ..execution.run import TRACE_FILES, check_output_folder
 from ..reports.plots import DPI, import_matplotlib, import_matplotlib_meanwhile
-from .cluster import ClusterError, open_pool, run_batch
+from .cluster import ClusterError, open_pool, run_batch, wait_closed
 from .sweep_schema import Distribution, MonteCarlo, Sweep, SweepError, load_sweep, nest
 
 METRICS = ("energy", "mean_abs_error", "std_u", "mean_alpha")
@@ -285,7 +285,7 @@ def _on_dask(tasks: list[tuple[Run, Path]], fmu_dir: str, done: Callable[[Run, d
     """The runs in batches on a local cluster of ``workers`` processes or on ``scheduler``; return
     the number of workers that served them and, if none could, why."""
     try:
-        with open_pool(scheduler, workers, timeout, fmu_dir) as pool:
+        with open_pool(scheduler, workers, timeout, fmu_dir, close_later=True) as pool:
             for i, result in pool.map([run.data for run, _ in tasks], want=("files",)):
                 done(tasks[i][0], result)
             return pool.workers, pool.unable
@@ -365,7 +365,8 @@ def run_sweep(
         if result.ran == 0 and table_before == previous_text(out / "sweep.csv") and all(f.is_file() for f in figures):
             result.files += figures  # nothing new to draw (drawing them takes seconds)
         else:
-            result.files += write_plots(result, out)
+            result.files += write_plots(result, out)  # while the pool closes (its workers stopping)
+        wait_closed()
     return result
 
 

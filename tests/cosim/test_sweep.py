@@ -246,6 +246,46 @@ def test_a_local_cluster_of_two_workers_gives_the_in_process_numbers(tmp_path):
 
 
 @pytest.mark.fmu
+def test_the_sweep_command_leaves_no_process_behind_and_its_files_whole(tmp_path):
+    """The local cluster closes while the plots are drawn (on a thread the exit waits for), and
+    the command's exit skips the final garbage collections (``gc.freeze``): after the command,
+    no process it started may still run (the grace below is for multiprocessing's resource
+    tracker) and every file is whole."""
+    import os
+    import subprocess
+    import sys
+    import time
+
+    import psutil
+
+    path = grid_sweep(tmp_path)
+    proc = subprocess.Popen([sys.executable, "-m", "cosim", "sweep", str(path), "--workers", "2", "--out",
+                             str(tmp_path / "out")], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)  # its session holds every process it starts
+    out, err = proc.communicate(timeout=300)
+    assert proc.returncode == 0, err
+
+    def in_session() -> list[str]:
+        found = []
+        for p in psutil.process_iter(["pid", "cmdline"]):
+            try:
+                if os.getsid(p.pid) == proc.pid:
+                    found.append(" ".join(p.info["cmdline"] or [])[:120])
+            except OSError:  # gone meanwhile
+                pass
+        return found
+
+    deadline = time.monotonic() + 2.0  # multiprocessing's resource tracker ends when it sees its parent's pipe close
+    while in_session() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert in_session() == []
+    assert "sweep small: 2 runs, 2 ok, 0 failed; 0 skipped" in out
+    assert [row["status"] for row in read_table(tmp_path / "out" / "sweep.csv")] == ["ok", "ok"]
+    for name in ("pareto.png", "spread.png"):
+        assert (tmp_path / "out" / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.mark.fmu
 def test_a_failing_run_is_recorded_and_the_others_go_on(tmp_path):
     # an internal step limit of 1e-13 s cannot split the 0.2 ms macro step: valid, but the FMU
     # refuses its first fmi2DoStep

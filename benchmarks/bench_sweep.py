@@ -20,6 +20,8 @@ minute to minute: the load average is printed before and after):
   runs' part (``SweepResult.wall_s``: pool, probe, batches, files written by the client), and the
   call whole (planning, table and plots included); runs per second per worker as a fraction of
   the ceiling;
+* the command on the warm cluster: ``cosim sweep --scheduler ADDRESS`` in a child process (its
+  interpreter, imports, planning, the runs, the plots and its exit), alternated likewise;
 * the whole command: ``cosim sweep --workers N`` in a child process, start-up, its own cluster
   and the plots included;
 * the costs behind the projection, on the warm 2-worker cluster: the per-run cost on a worker
@@ -162,6 +164,7 @@ def warm_clusters(path: Path, sizes: tuple[int, ...], reps: int, tmp: Path) -> d
             run_sweep(path, tmp / f"warm-{n}", scheduler=address[n], progress=False)
         runs_s: dict[int, list[float]] = {n: [] for n in sizes}
         call_s: dict[int, list[float]] = {n: [] for n in sizes}
+        command_s: dict[int, list[float]] = {n: [] for n in sizes}
         for rep in range(reps):
             for n in sizes:
                 t0 = time.perf_counter()
@@ -169,8 +172,10 @@ def warm_clusters(path: Path, sizes: tuple[int, ...], reps: int, tmp: Path) -> d
                 call_s[n].append(time.perf_counter() - t0)
                 runs_s[n].append(result.wall_s)
                 assert result.ok == len(result.rows), result.rows
+            for n in sizes:
+                command_s[n].append(command(path, ["--scheduler", address[n]], tmp / f"wc{n}-{rep}"))
         figures = {n: {"runs_s": statistics.median(runs_s[n]), "call_s": statistics.median(call_s[n]),
-                       "n_runs": len(result.rows)} for n in sizes}
+                       "command_s": statistics.median(command_s[n]), "n_runs": len(result.rows)} for n in sizes}
         f = figures[max(sizes)]
         runs = plan(path)[1]
         with cl.open_pool(address[max(sizes)]) as pool:
@@ -194,19 +199,24 @@ def warm_clusters(path: Path, sizes: tuple[int, ...], reps: int, tmp: Path) -> d
     return figures
 
 
-def whole_commands(path: Path, sizes: tuple[int, ...], reps: int, tmp: Path) -> dict[int, float]:
-    """Median wall time of ``cosim sweep --workers N`` in a child process, into fresh folders, for
-    each N in ``sizes``, alternated within each repetition."""
-    times: dict[int, list[float]] = {n: [] for n in sizes}
+def command(path: Path, options: list[str], out: Path) -> float:
+    """Wall time of ``cosim sweep PATH OPTIONS --out OUT`` in a child process, start to exit."""
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    t0 = time.perf_counter()
+    proc = subprocess.run([sys.executable, "-m", "cosim", "sweep", str(path), *options, "--out", str(out)],
+                          capture_output=True, text=True, env=env, timeout=900)
+    wall = time.perf_counter() - t0
+    assert proc.returncode == 0, proc.stderr
+    return wall
+
+
+def whole_commands(path: Path, sizes: tuple[int, ...], reps: int, tmp: Path) -> dict[int, float]:
+    """Median wall time of ``cosim sweep --workers N`` (its own local cluster) in a child process,
+    into fresh folders, for each N in ``sizes``, alternated within each repetition."""
+    times: dict[int, list[float]] = {n: [] for n in sizes}
     for rep in range(reps):
         for n in sizes:
-            t0 = time.perf_counter()
-            proc = subprocess.run([sys.executable, "-m", "cosim", "sweep", str(path), "--workers", str(n),
-                                   "--out", str(tmp / f"cmd-{n}-{rep}")], capture_output=True, text=True,
-                                  env=env, timeout=900)
-            times[n].append(time.perf_counter() - t0)
-            assert proc.returncode == 0, proc.stderr
+            times[n].append(command(path, ["--workers", str(n)], tmp / f"cmd-{n}-{rep}"))
     return {n: statistics.median(t) for n, t in times.items()}
 
 
@@ -255,7 +265,9 @@ def main() -> None:
         for label, key in rows:
             a, b = warm[1][key], warm[2][key]
             print(f"{label:<34}{a:>11.2f}s{b:>11.2f}s{a / b:>9.2f}x")
-        print(f"{'whole command (cosim sweep)':<34}{cmd[1]:>11.2f}s{cmd[2]:>11.2f}s{cmd[1] / cmd[2]:>9.2f}x")
+        a, b = warm[1]["command_s"], warm[2]["command_s"]
+        print(f"{'warm cluster, cosim sweep --scheduler':<34}{a:>11.2f}s{b:>11.2f}s{a / b:>9.2f}x")
+        print(f"{'whole command, cosim sweep --workers':<34}{cmd[1]:>11.2f}s{cmd[2]:>11.2f}s{cmd[1] / cmd[2]:>9.2f}x")
         machine_x = machine["alone_s"] / machine["pair_s"]
         dask_x = warm[1]["runs_s"] / warm[2]["runs_s"]
         print(f"the machine's parallel ceiling (no Dask): the {len(walls)} runs as plain loops take "

@@ -1,4 +1,5 @@
-"""The figures of ``cosim run`` drawn by a process of their own, started before the run's modules load.
+"""The figures of ``cosim run`` and ``cosim sweep`` drawn by a process of their own, started before
+the command's modules load.
 
 On a machine of two cores a run's master loop takes one and its trace writer most of the other.
 matplotlib's import (about half a second) and a process's first figure (its fonts, its axes, a few
@@ -11,9 +12,14 @@ pipe through the run. At the end the run sends it the reduced data of its figure
 with :func:`~cosim.reports.plots.paper_figures` (which forks once more to draw half of them on the
 second core) and answers with the files written, or with the error that stopped it.
 
+A ``cosim sweep`` forks one likewise: it imports matplotlib while the sweep loads its modules and
+starts its cluster, and at the end draws ``pareto.png`` and ``spread.png`` from the sweep's table
+(:func:`draw_sweep`, :func:`cosim.reports.sweep_figures.write`: one figure per core); the sweep's
+own process has Dask's threads alive, so it could neither fork nor draw them side by side.
+
 Where it cannot help, the run draws its figures itself, as any other caller of
 :func:`~cosim.execution.run.run_scenario` does: no ``fork`` (Windows), another thread alive, a
-command other than ``run``, or the drawing process gone (killed, out of memory) or silent for
+command other than ``run`` and ``sweep``, or the drawing process gone (killed, out of memory) or silent for
 :data:`ANSWER_TIMEOUT_S` (stopped, hung: it is then stopped for good) before it answered.
 It ignores Ctrl-C (the run decides, and on an interrupt stops it and its child, removing their
 temporary files) and leaves by ``os._exit``; a command that ends without figures (no plots asked,
@@ -37,10 +43,13 @@ from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
     from .plots import FigureData
+    from .sweep_figures import SweepFigures
 
 #: The figures' shapes built ahead (see :func:`cosim.reports.plots.prepare`): a single panel, and the
 #: overview of four panels that the paper's laws with an exponent get.
 SHAPES = ((1, 2.9), (4, 1.9))
+#: The commands that fork a drawing process
+COMMANDS = ("run", "sweep")
 #: How long the run waits for the drawing process's answer (s): the figures take about a second;
 #: one that has not answered by then is taken as hung, stopped, and the run draws them itself.
 ANSWER_TIMEOUT_S = 120.0
@@ -93,12 +102,11 @@ class _Drawer:
         except (pickle.UnpicklingError, EOFError):
             return None  # cut short: it died while answering
 
-    def stop(self, out: Path) -> None:
-        """Kill it and its child (its own process group) and remove the temporary files they left."""
-        from .plots import FIGURES
-
+    def stop(self, out: Path, names: Sequence[str]) -> None:
+        """Kill it and its child (its own process group) and remove the temporary files they left
+        of the figures ``names``."""
         self.kill()
-        for name in FIGURES:
+        for name in names:
             for tmp in out.glob(f".{name}.*.part"):
                 tmp.unlink(missing_ok=True)
 
@@ -123,10 +131,11 @@ _DRAWER: _Drawer | None = None
 
 
 def start(argv: Sequence[str]) -> None:
-    """Fork the drawing process if ``argv`` (the command's arguments) is a ``cosim run`` that may
-    draw figures and this process can fork safely; call it before the heavy imports."""
+    """Fork the drawing process if ``argv`` (the command's arguments) is a ``cosim run`` or
+    ``cosim sweep`` that may draw figures and this process can fork safely; call it before the
+    heavy imports."""
     global _DRAWER
-    if (_DRAWER is not None or list(argv[:1]) != ["run"] or {"-h", "--help"} & set(argv)
+    if (_DRAWER is not None or not argv or argv[0] not in COMMANDS or {"-h", "--help"} & set(argv)
             or not hasattr(os, "fork") or threading.active_count() > 1):
         return
     to_drawer, from_run = os.pipe()
@@ -137,7 +146,7 @@ def start(argv: Sequence[str]) -> None:
     if pid == 0:
         os.close(from_run)
         os.close(to_run)
-        _serve(to_drawer, from_drawer)
+        _serve(argv[0], to_drawer, from_drawer)
     os.close(to_drawer)
     os.close(from_drawer)
     _DRAWER = _Drawer(pid, from_run, to_run)
@@ -151,23 +160,35 @@ def running() -> bool:
 
 def draw(data: FigureData, out: Path, fmt: str) -> list[Path]:
     """The run's figures drawn into ``out``: by the drawing process if one waits, else here."""
-    global _DRAWER
-    from .plots import paper_figures
+    from .plots import FIGURES, paper_figures
 
+    return _ask(("run", data, str(out), fmt), out, FIGURES, lambda: paper_figures(data, out, fmt))
+
+
+def draw_sweep(data: SweepFigures, out: Path) -> list[Path]:
+    """A sweep's figures drawn into ``out``: by the drawing process if one waits, else here."""
+    from .sweep_figures import NAMES, write
+
+    return _ask(("sweep", data, str(out)), out, NAMES, lambda: write(data, out))
+
+
+def _ask(request: tuple, out: Path, names: Sequence[str], here) -> list[Path]:
+    """``request`` sent to the drawing process, its answer: the files it wrote. ``here()`` draws
+    them in this process instead: with no drawing process, or one that died or hung."""
+    global _DRAWER
     drawer, _DRAWER = _DRAWER, None
     if drawer is None:
-        return paper_figures(data, out, fmt)
+        return here()
     try:
-        answer = drawer.ask(pickle.dumps((data, str(out), fmt), protocol=pickle.HIGHEST_PROTOCOL),
-                            ANSWER_TIMEOUT_S)
+        answer = drawer.ask(pickle.dumps(request, protocol=pickle.HIGHEST_PROTOCOL), ANSWER_TIMEOUT_S)
     except TimeoutError:  # hung (or stopped): stop it, draw them here
-        drawer.stop(out)
+        drawer.stop(out, names)
         answer = None
     except BaseException:  # Ctrl-C or SIGTERM while it draws: stop it, leave no half-written file
-        drawer.stop(out)
+        drawer.stop(out, names)
         raise
     if answer is None:  # it died or hung: draw them here
-        return paper_figures(data, out, fmt)
+        return here()
     kind, value = answer
     if kind == "error":
         raise FigureError(value)
@@ -184,25 +205,33 @@ def dismiss() -> None:
         drawer.kill()
 
 
-def _serve(receive: int, send: int) -> None:
-    """The drawing process: prepare, wait for the figures, draw them, answer; never returns."""
+def _serve(command: str, receive: int, send: int) -> None:
+    """The drawing process of ``command``: prepare, wait for the figures, draw them, answer;
+    never returns."""
     code = 1
     try:
         signal.signal(signal.SIGINT, signal.SIG_IGN)
         signal.signal(signal.SIGTERM, signal.SIG_DFL)
         os.setpgid(0, 0)  # the run stops it and the child it forks together
-        from . import plots
+        from . import plots, sweep_figures
 
         plots.import_matplotlib()
-        plots.prepare(SHAPES)
+        if command == "run":
+            plots.prepare(SHAPES)
+        else:
+            sweep_figures.prepare()
         with os.fdopen(receive, "rb") as requests:
             request = requests.read()
-        if not request:  # the run ended without figures
+        if not request:  # the command ended without figures
             code = 0
             return
-        data, out, fmt = pickle.loads(request)
+        kind, data, out, *fmt = pickle.loads(request)
         try:
-            answer = ("files", [str(p) for p in plots.paper_figures(data, Path(out), fmt)])
+            if kind == "run":
+                files = plots.paper_figures(data, Path(out), *fmt)
+            else:
+                files = sweep_figures.write(data, Path(out))
+            answer = ("files", [str(p) for p in files])
         except Exception as exc:
             answer = ("error", f"{type(exc).__name__}: {exc}")
         with os.fdopen(send, "wb") as answers:

@@ -26,7 +26,7 @@ import contextlib
 import os
 import signal
 import threading
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from functools import partial
 from pathlib import Path
@@ -428,14 +428,14 @@ FIGURES = {
 SECOND_HALF = ("fig2_F_ext", "fig6_alpha_zoom", "fig7_overview")
 
 
-def _fork_second_half(data: FigureData, out: Path, fmt: str) -> int | None:
-    """Draw :data:`SECOND_HALF` in a forked child; its pid, or None where forking is not safe.
+def fork_to_draw(draw: Callable[[], object]) -> int | None:
+    """Call ``draw`` in a forked child; its pid, or None where forking is not safe.
 
     A fork copies only the thread that calls it: with any other thread alive (a Dask worker's,
-    an import still under way) a lock it holds would stay held in the child, so the figures
-    are then drawn here, one after the other. The child ignores Ctrl-C (the parent stops it)
-    and leaves by ``os._exit``: nothing of the parent's (its ``finally`` blocks, its exit
-    handlers, a lock file) runs in it.
+    an import still under way) a lock it holds would stay held in the child, so the caller then
+    draws everything itself, one figure after the other. The child ignores Ctrl-C (the parent
+    stops it) and leaves by ``os._exit``: nothing of the parent's (its ``finally`` blocks, its
+    exit handlers, a lock file) runs in it; its exit code is 0 once ``draw`` returned.
     """
     if not hasattr(os, "fork") or threading.active_count() > 1:
         return None
@@ -446,12 +446,31 @@ def _fork_second_half(data: FigureData, out: Path, fmt: str) -> int | None:
     try:
         signal.signal(signal.SIGINT, signal.SIG_IGN)
         signal.signal(signal.SIGTERM, signal.SIG_DFL)
-        with _sheets():
-            for name in SECOND_HALF:
-                FIGURES[name](data, out, fmt)
+        draw()
         code = 0
     finally:
         os._exit(code)
+
+
+def stop_child(child: int, out: Path, names: Sequence[str]) -> None:
+    """Stop a drawing child of :func:`fork_to_draw` and remove the temporary files of the figures
+    ``names`` it may have left in ``out``."""
+    os.kill(child, signal.SIGKILL)
+    os.waitpid(child, 0)
+    for name in names:
+        for tmp in out.glob(f".{name}.*.part"):
+            tmp.unlink(missing_ok=True)
+
+
+def _fork_second_half(data: FigureData, out: Path, fmt: str) -> int | None:
+    """Draw :data:`SECOND_HALF` in a forked child (:func:`fork_to_draw`); its pid, or None."""
+
+    def second_half() -> None:
+        with _sheets():
+            for name in SECOND_HALF:
+                FIGURES[name](data, out, fmt)
+
+    return fork_to_draw(second_half)
 
 
 def paper_figures(data: FigureData, out: Path, fmt: str = "png") -> list[Path]:
@@ -486,9 +505,5 @@ def paper_figures(data: FigureData, out: Path, fmt: str = "png") -> list[Path]:
 
 
 def _stop(child: int, out: Path) -> None:
-    """Stop the drawing child and remove the temporary file it may have left."""
-    os.kill(child, signal.SIGKILL)
-    os.waitpid(child, 0)
-    for name in SECOND_HALF:
-        for tmp in out.glob(f".{name}.*.part"):
-            tmp.unlink(missing_ok=True)
+    """Stop the child drawing :data:`SECOND_HALF`, its temporary files removed."""
+    stop_child(child, out, SECOND_HALF)

@@ -43,13 +43,12 @@ import yaml
 from .. import scenario as sc
 from ..execution.files import atomic_write
 from ..execution.run import TRACE_FILES, check_output_folder
-from ..reports.plots import DPI, import_matplotlib, import_matplotlib_meanwhile
+from ..reports import drawing
+from ..reports.plots import import_matplotlib_meanwhile
+from ..reports.sweep_figures import METRICS, SweepFigures, bases, ok_values, pareto_front  # noqa: F401 (pareto_front: the API)
 from .cluster import ClusterError, open_pool, run_batch, wait_closed
 from .sweep_schema import Distribution, MonteCarlo, Sweep, SweepError, load_sweep, nest
 
-METRICS = ("energy", "mean_abs_error", "std_u", "mean_alpha")
-METRIC_LABELS = {"energy": "Energy (V^2 s)", "mean_abs_error": "Mean(|e_y|) (m)", "std_u": "Std(u) (V)",
-                 "mean_alpha": "Mean(alpha)"}
 SWEEP_OUTPUT_DEFAULTS = {"output": {"trace": False, "plots": False}}
 
 
@@ -334,7 +333,7 @@ def run_sweep(
             results[run.hash] = earlier
         else:
             tasks.append((run, folder))
-    if tasks:  # the plots follow: matplotlib's import overlaps the runs
+    if tasks and not drawing.running():  # the plots follow: matplotlib's import overlaps the runs
         import_matplotlib_meanwhile()
     skipped = len(results)
     fmus = build_all(fmu_dir) if fmu_dir is not None else build_all()
@@ -400,133 +399,20 @@ def write_table(result: SweepResult, path: Path) -> Path:
     return path
 
 
-def _ok_values(rows: list[dict[str, Any]], base: str, key: str) -> list[float]:
-    return [r[key] for r in rows if r["base"] == base and r["status"] == "ok" and _finite(r[key])]
-
-
-def _finite(value: Any) -> bool:
-    return isinstance(value, int | float) and math.isfinite(value)
-
-
-def bases(rows: list[dict[str, Any]]) -> list[str]:
-    """The base names in the order of the sweep file."""
-    return list(dict.fromkeys(r["base"] for r in rows))
-
-
-def pareto_front(points: Iterable[tuple[float, float]]) -> list[tuple[float, float]]:
-    """The points no other point beats on both coordinates (lower is better), by the first one."""
-    front: list[tuple[float, float]] = []
-    for x, y in sorted(points):
-        if not front or y < front[-1][1]:
-            front.append((x, y))
-    return front
-
-
-#: The Pareto plot's layout (in): width, axes height, margins (left: the log axis's labels;
-#: right: the labels of the front's last points), one legend row.
-PARETO_WIDTH_IN, PARETO_AXES_IN, LEGEND_ROW_IN = 7.0, 4.0, 0.25
-PARETO_LEFT_IN, PARETO_RIGHT_IN, PARETO_TOP_IN, PARETO_BOTTOM_IN = 1.1, 0.8, 0.45, 0.6
-LEGEND_COLUMNS = 4
-
-
-def _plain_log_labels(axis) -> None:
-    """A log axis labelled ``3e-04``, ``12`` in plain text: the default ``3x10^-4`` is mathtext,
-    which parsing took about a third of the plots' time."""
-    from matplotlib.ticker import LogFormatter
-
-    axis.set_major_formatter(LogFormatter(labelOnlyBase=False))
-    axis.set_minor_formatter(LogFormatter(labelOnlyBase=False))
-
-
-def _fixed_places(ax, left: float, below: float) -> None:
-    """The y label ``left`` of the axes and the x label ``below`` them (fractions of the axes):
-    placing them from the tick labels measures every tick label at every draw. A title given
-    its ``y`` is not moved either (see its call)."""
-    ax.yaxis.set_label_coords(-left, 0.5)
-    ax.xaxis.set_label_coords(0.5, -below)
+def figure_data(result: SweepResult) -> SweepFigures:
+    """What ``pareto.png`` and ``spread.png`` show of ``result`` (:mod:`cosim.reports.sweep_figures`)."""
+    return SweepFigures(result.sweep.name, result.rows, tuple(result.sweep.swept), result.sweep.grid is not None)
 
 
 def write_plots(result: SweepResult, out: Path) -> list[Path]:
-    """``pareto.png`` and ``spread.png`` of the runs that finished ``ok`` (none if no run did).
-
-    Bare Figures with fixed margins, labels and titles at fixed places and the legend below the
-    axes: a tight layout measures every tick label, and a legend put where it hides fewest points
-    measures it against every point; the two took most of the plots' time.
-    """
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    from ..reports.plots import _save
-
-    rows, names = result.rows, bases(result.rows)
-    if not any(r["status"] == "ok" for r in rows):
-        return []
-    import_matplotlib()  # already done, or under way on its thread: wait for it
-    legend_rows = math.ceil((len(names) + 1) / LEGEND_COLUMNS)
-    height = PARETO_AXES_IN + PARETO_TOP_IN + PARETO_BOTTOM_IN + LEGEND_ROW_IN * legend_rows
-    fig = Figure(figsize=(PARETO_WIDTH_IN, height), dpi=DPI)
-    FigureCanvasAgg(fig)
-    fig.subplots_adjust(left=PARETO_LEFT_IN / PARETO_WIDTH_IN, right=1 - PARETO_RIGHT_IN / PARETO_WIDTH_IN,
-                        top=1 - PARETO_TOP_IN / height,
-                        bottom=(PARETO_BOTTOM_IN + LEGEND_ROW_IN * legend_rows) / height)
-    ax = fig.add_subplot()
-    everything: list[tuple[float, float]] = []
-    point_of: dict[tuple[float, float], dict[str, Any]] = {}
-    for name in names:
-        pts = [(r["energy"], r["mean_abs_error"]) for r in rows if r["base"] == name and r["status"] == "ok"
-               and _finite(r["energy"]) and _finite(r["mean_abs_error"])]
-        everything += pts
-        point_of |= {(r["energy"], r["mean_abs_error"]): r for r in rows if r["base"] == name}
-        if pts:
-            ax.scatter(*zip(*pts, strict=True), s=18, alpha=0.75, label=name)
-    front = pareto_front(everything)
-    if front:
-        ax.step(*zip(*front, strict=True), where="post", color="black", lw=1.2, ls="--", label="Pareto front")
-        ax.scatter(*zip(*front, strict=True), s=60, facecolors="none", edgecolors="black")
-    if result.sweep.grid is not None and len(front) <= 12:  # name the grid points on the front
-        for i, (x, y) in enumerate(front):
-            text = ", ".join(f"{k.rsplit('.', 1)[-1]}={point_of[x, y][k]:g}" if _finite(point_of[x, y][k])
-                             else f"{k.rsplit('.', 1)[-1]}={point_of[x, y][k]}" for k in result.sweep.swept)
-            ax.annotate(text, (x, y), xytext=(5, 4 if i % 2 else -10), textcoords="offset points", fontsize=7)
-    if everything and min(min(p) for p in everything) > 0:
-        ax.set_xscale("log")
-        ax.set_yscale("log")
-        _plain_log_labels(ax.xaxis)
-        _plain_log_labels(ax.yaxis)
-    ax.set_xlabel(METRIC_LABELS["energy"])
-    ax.set_ylabel(METRIC_LABELS["mean_abs_error"])
-    _fixed_places(ax, 0.75 / (PARETO_WIDTH_IN - PARETO_LEFT_IN - PARETO_RIGHT_IN), 0.35 / PARETO_AXES_IN)
-    ax.set_title(f"{result.sweep.name}: energy vs tracking error (lower left is better)", y=1.0)
-    ax.grid(True, which="both", alpha=0.3)
-    # below the axes, never on the points
-    fig.legend(*ax.get_legend_handles_labels(), loc="lower center", bbox_to_anchor=(0.5, 0.0),
-               ncol=LEGEND_COLUMNS, frameon=False, fontsize=8)
-    files = [_save(fig, out / "pareto.png")]
-
-    fig = Figure(figsize=(10.0, 7.0), dpi=DPI)
-    FigureCanvasAgg(fig)
-    # room for the log axes' labels, the rotated base names and each panel's title
-    fig.subplots_adjust(left=0.08, right=0.98, top=0.9, bottom=0.1, wspace=0.22, hspace=0.42)
-    for ax, key in zip(fig.subplots(2, 2).flat, METRICS, strict=True):
-        data = [_ok_values(rows, name, key) for name in names]
-        shown = [i for i, d in enumerate(data) if d]
-        if shown:
-            ax.boxplot([data[i] for i in shown], positions=range(len(shown)))
-            ax.set_xticks(range(len(shown)), [names[i] for i in shown], rotation=15, fontsize=8)
-            if key in ("energy", "mean_abs_error") and min(min(data[i]) for i in shown) > 0:
-                ax.set_yscale("log")
-                _plain_log_labels(ax.yaxis)
-        _fixed_places(ax, 0.15, 0.15)  # no axis labels: nothing to place from the tick labels
-        ax.set_title(METRIC_LABELS[key], fontsize=10, y=1.0)
-        ax.grid(True, axis="y", which="both", alpha=0.3)
-    fig.suptitle(f"{result.sweep.name}: spread of the metrics per base ({result.ok} runs ok)")
-    files.append(_save(fig, out / "spread.png"))
-    return files
+    """``pareto.png`` and ``spread.png`` of the runs that finished ``ok`` (none if no run did): by
+    the drawing process ``cosim sweep`` forked at its start if one waits, else here."""
+    return drawing.draw_sweep(figure_data(result), out)
 
 
 def medians(rows: list[dict[str, Any]]) -> dict[str, dict[str, float | None]]:
     """Per base, the median of each metric over its ``ok`` runs (``None`` if there is none)."""
-    return {name: {key: (statistics.median(v) if (v := _ok_values(rows, name, key)) else None)
+    return {name: {key: (statistics.median(v) if (v := ok_values(rows, name, key)) else None)
                    for key in METRICS} for name in bases(rows)}
 
 

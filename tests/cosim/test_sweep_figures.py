@@ -1,0 +1,169 @@
+"""A sweep's figures (cosim.reports.sweep_figures): one per core where the process can fork, and
+drawn by the drawing process a `cosim sweep` forks at its start (cosim.reports.drawing).
+
+The checks that fork run in a new interpreter: a process forks only where no other thread is
+alive, which the test process need not be (a Dask cluster of an earlier test leaves threads)."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from cosim.reports import sweep_figures as sf
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def table() -> sf.SweepFigures:
+    """A grid sweep's table of two bases: positive metrics, one run failed, one without alpha."""
+    rng = np.random.default_rng(7)
+    rows = []
+    for base in ("paper-switching", "paper-twisting"):
+        for i, eps in enumerate((0.01, 0.02, 0.04)):
+            rows.append({"hash": f"{base}-{i}", "index": i, "base": base, "controller.eps_s": eps,
+                         "energy": float(rng.uniform(50, 150)), "mean_abs_error": float(rng.uniform(1e-4, 1e-3)),
+                         "std_u": float(rng.uniform(0.5, 2.0)), "mean_alpha": float(rng.uniform(0, 1)),
+                         "status": "ok", "error": None, "wall_s": 0.1})
+    rows[2] |= {"status": "failed", "error": "RuntimeError: test", "energy": None, "mean_abs_error": None}
+    rows[4]["mean_alpha"] = float("nan")
+    return sf.SweepFigures("test-grid", rows, ("controller.eps_s",), grid=True)
+
+
+def in_a_new_interpreter(check: str, folder: Path) -> dict:
+    code = (f"import json, sys; from tests.cosim.test_sweep_figures import {check}; "
+            f"print(json.dumps({check}(sys.argv[1])))")
+    proc = subprocess.run([sys.executable, "-c", code, str(folder)], capture_output=True, text=True, timeout=300,
+                          cwd=ROOT)
+    assert proc.returncode == 0, proc.stderr
+    return json.loads(proc.stdout.splitlines()[-1])
+
+
+def counting_forks() -> list[int]:
+    forks: list[int] = []
+    fork = os.fork
+
+    def counting_fork():
+        pid = fork()
+        if pid:
+            forks.append(pid)
+        return pid
+
+    os.fork = counting_fork
+    return forks
+
+
+def reaped(pid: int) -> bool:
+    try:
+        os.waitpid(pid, os.WNOHANG)
+    except ChildProcessError:
+        return True
+    return False
+
+
+def pixels(path: Path) -> np.ndarray:
+    from PIL import Image
+
+    return np.asarray(Image.open(path))
+
+
+def drawn_here_with_a_child(folder: str) -> dict:
+    forks = counting_forks()
+    files = sf.write(table(), Path(folder))
+    return {"forks": len(forks), "reaped": all(map(reaped, forks)), "files": [p.name for p in files]}
+
+
+def test_a_child_draws_the_spread_while_the_process_draws_the_front_and_both_are_whole(tmp_path):
+    report = in_a_new_interpreter("drawn_here_with_a_child", tmp_path)
+    assert report == {"forks": 1, "reaped": True, "files": ["pareto.png", "spread.png"]}
+    for name in report["files"]:
+        assert pixels(tmp_path / name).shape[2] in (3, 4)
+    assert not list(tmp_path.glob(".*.part"))
+
+
+def test_with_another_thread_alive_both_are_drawn_here_and_equal_the_forked_ones(tmp_path):
+    import threading
+
+    forked = tmp_path / "forked"
+    forked.mkdir()
+    in_a_new_interpreter("drawn_here_with_a_child", forked)
+    stop = threading.Event()
+    alive = threading.Thread(target=stop.wait, daemon=True)
+    alive.start()
+    try:
+        forks = []
+        fork = os.fork
+        os.fork = lambda: forks.append(1) or fork()
+        try:
+            files = sf.write(table(), tmp_path)
+        finally:
+            os.fork = fork
+    finally:
+        stop.set()
+    assert forks == [] and [p.name for p in files] == ["pareto.png", "spread.png"]
+    for name in ("pareto.png", "spread.png"):
+        assert np.array_equal(pixels(tmp_path / name), pixels(tmp_path / "forked" / name)), name
+
+
+def test_a_sweep_with_no_run_ok_has_no_figure(tmp_path):
+    data = table()
+    none_ok = sf.SweepFigures(data.name, [r | {"status": "failed"} for r in data.rows], data.swept, data.grid)
+    assert sf.write(none_ok, tmp_path) == [] and not list(tmp_path.iterdir())
+
+
+def drawn_by_the_drawing_process(folder: str) -> dict:
+    from cosim.reports import drawing
+
+    drawing.start(["sweep", "sweep.yaml"])
+    pid = drawing._DRAWER.pid
+    there = Path(folder) / "there"
+    there.mkdir()
+    files = drawing.draw_sweep(table(), there)
+    here = sf.write(table(), Path(folder))
+    same = [bool(np.array_equal(pixels(a), pixels(b))) for a, b in zip(files, here, strict=True)]
+    return {"pid": pid, "me": os.getpid(), "reaped": reaped(pid), "files": [p.name for p in files],
+            "same": same, "again": drawing.running()}
+
+
+def test_the_drawing_process_of_a_sweep_draws_the_figures_this_process_would(tmp_path):
+    report = in_a_new_interpreter("drawn_by_the_drawing_process", tmp_path)
+    assert report["pid"] != report["me"] and report["reaped"] and not report["again"]
+    assert report["files"] == ["pareto.png", "spread.png"]
+    assert report["same"] == [True, True]  # pixel for pixel
+    assert not list(tmp_path.glob("**/.*.part"))
+
+
+def a_dead_drawing_process(folder: str) -> dict:
+    from cosim.reports import drawing
+
+    drawing.start(["sweep", "sweep.yaml"])
+    os.kill(drawing._DRAWER.pid, signal.SIGKILL)
+    return {"files": [p.name for p in drawing.draw_sweep(table(), Path(folder))]}
+
+
+def test_a_drawing_process_that_died_leaves_the_sweep_s_figures_to_the_sweep(tmp_path):
+    assert in_a_new_interpreter("a_dead_drawing_process", tmp_path) == {"files": ["pareto.png", "spread.png"]}
+    assert all(pixels(tmp_path / name).size for name in ("pareto.png", "spread.png"))
+
+
+def which_commands_fork(folder: str) -> dict:
+    from cosim.reports import drawing
+
+    forks = {}
+    for argv in (["validate", "x.yaml"], ["sweep", "--help"], [], ["calibrate", "c.yaml"], ["sweep", "s.yaml"],
+                 ["run"]):
+        drawing.start(argv)
+        forks[" ".join(argv)] = drawing.running()
+        drawing.dismiss()
+    return forks
+
+
+def test_only_a_run_and_a_sweep_fork_a_drawing_process(tmp_path):
+    assert in_a_new_interpreter("which_commands_fork", tmp_path) == {
+        "validate x.yaml": False, "sweep --help": False, "": False, "calibrate c.yaml": False,
+        "sweep s.yaml": True, "run": True}

@@ -260,14 +260,14 @@ def main() -> None:
         machine = machine_ceiling(path, args.reps)
         warm = warm_clusters(path, (1, 2), args.reps, tmp)
         cmd = whole_commands(path, (1, 2), args.reps, tmp)
-        print(f"{'':<34}{'1 worker':>12}{'2 workers':>12}{'speed-up':>10}")
+        print(f"{'':<40}{'1 worker':>12}{'2 workers':>12}{'speed-up':>10}")
         rows = [("warm cluster, the runs", "runs_s"), ("warm cluster, the call (+plots)", "call_s")]
         for label, key in rows:
             a, b = warm[1][key], warm[2][key]
-            print(f"{label:<34}{a:>11.2f}s{b:>11.2f}s{a / b:>9.2f}x")
+            print(f"{label:<40}{a:>11.2f}s{b:>11.2f}s{a / b:>9.2f}x")
         a, b = warm[1]["command_s"], warm[2]["command_s"]
-        print(f"{'warm cluster, cosim sweep --scheduler':<34}{a:>11.2f}s{b:>11.2f}s{a / b:>9.2f}x")
-        print(f"{'whole command, cosim sweep --workers':<34}{cmd[1]:>11.2f}s{cmd[2]:>11.2f}s{cmd[1] / cmd[2]:>9.2f}x")
+        print(f"{'warm cluster, cosim sweep --scheduler':<40}{a:>11.2f}s{b:>11.2f}s{a / b:>9.2f}x")
+        print(f"{'whole command, cosim sweep --workers':<40}{cmd[1]:>11.2f}s{cmd[2]:>11.2f}s{cmd[1] / cmd[2]:>9.2f}x")
         machine_x = machine["alone_s"] / machine["pair_s"]
         dask_x = warm[1]["runs_s"] / warm[2]["runs_s"]
         print(f"the machine's parallel ceiling (no Dask): the {len(walls)} runs as plain loops take "

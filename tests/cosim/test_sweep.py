@@ -286,6 +286,59 @@ def test_the_sweep_command_leaves_no_process_behind_and_its_files_whole(tmp_path
 
 
 @pytest.mark.fmu
+def test_ctrl_c_on_the_terminal_mid_sweep_keeps_what_ran_and_leaves_no_process(tmp_path):
+    """A Ctrl-C on the terminal reaches the whole process group (the command, its drawing process,
+    its cluster's workers): the command writes the table with the runs not done ``pending`` and
+    the figures of those done, exits 130, and leaves no process and no temporary file."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    import psutil
+
+    path = write(tmp_path, f"""\
+name: long
+base: {SWITCHING}
+overrides:
+  duration: 4.0
+grid:
+  controller.eps_s: [0.005, 0.01, 0.015, 0.02, 0.025, 0.03, 0.035, 0.04, 0.045, 0.05, 0.055, 0.06]
+""")
+    out = tmp_path / "out"
+    proc = subprocess.Popen([sys.executable, "-m", "cosim", "sweep", str(path), "--workers", "2", "--out", str(out)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    deadline = time.monotonic() + 240
+    while not list(out.glob("runs/*/metrics.json")) and time.monotonic() < deadline and proc.poll() is None:
+        time.sleep(0.05)
+    assert proc.poll() is None, "the sweep ended before a run was done: make its runs longer"
+    os.killpg(proc.pid, signal.SIGINT)  # as the terminal does: to every process of its group
+    _, stderr = proc.communicate(timeout=240)
+    assert proc.returncode == 130, stderr
+    assert stderr.strip().splitlines()[-1] == "cosim: interrupted by SIGINT", stderr
+    assert "Traceback" not in stderr, stderr
+    statuses = [row["status"] for row in read_table(out / "sweep.csv")]
+    assert len(statuses) == 12 and "ok" in statuses and "pending" in statuses, statuses
+    assert set(statuses) <= {"ok", "pending"}, statuses
+    for name in ("pareto.png", "spread.png"):  # of the runs done
+        assert (out / name).read_bytes()[:4] == b"\x89PNG"
+    assert not list(out.glob("**/.*.part")) and not list(out.glob("**/*.tmp*"))
+    deadline = time.monotonic() + 2.0
+    left = ["?"]
+    while left and time.monotonic() < deadline:
+        left = []
+        for p in psutil.process_iter(["cmdline"]):
+            try:
+                if os.getsid(p.pid) == proc.pid:
+                    left.append(" ".join(p.info["cmdline"] or [])[:120])
+            except OSError:
+                pass
+        time.sleep(0.05)
+    assert left == []
+
+
+@pytest.mark.fmu
 def test_a_failing_run_is_recorded_and_the_others_go_on(tmp_path):
     # an internal step limit of 1e-13 s cannot split the 0.2 ms macro step: valid, but the FMU
     # refuses its first fmi2DoStep

@@ -245,18 +245,36 @@ def test_a_local_cluster_of_two_workers_gives_the_in_process_numbers(tmp_path):
         assert {k: a[k] for k in sw.METRICS} == {k: b[k] for k in sw.METRICS}  # bitwise
 
 
+def left_in_session(session: int, grace_s: float = 2.0) -> list[str]:
+    """The command lines of the processes still in ``session`` (a command started with
+    ``start_new_session``: every process it started) after up to ``grace_s`` seconds: the grace
+    is for multiprocessing's resource tracker, which ends when it sees its parent's pipe close."""
+    import os
+    import time
+
+    import psutil
+
+    deadline = time.monotonic() + grace_s
+    while True:
+        left = []
+        for p in psutil.process_iter(["cmdline"]):
+            try:
+                if os.getsid(p.pid) == session:
+                    left.append(" ".join(p.info["cmdline"] or [])[:120])
+            except OSError:  # gone meanwhile
+                pass
+        if not left or time.monotonic() > deadline:
+            return left
+        time.sleep(0.05)
+
+
 @pytest.mark.fmu
 def test_the_sweep_command_leaves_no_process_behind_and_its_files_whole(tmp_path):
     """The local cluster closes while the plots are drawn (on a thread the exit waits for), and
     the command's exit skips the final garbage collections (``gc.freeze``): after the command,
-    no process it started may still run (the grace below is for multiprocessing's resource
-    tracker) and every file is whole."""
-    import os
+    no process it started may still run and every file is whole."""
     import subprocess
     import sys
-    import time
-
-    import psutil
 
     path = grid_sweep(tmp_path)
     proc = subprocess.Popen([sys.executable, "-m", "cosim", "sweep", str(path), "--workers", "2", "--out",
@@ -264,21 +282,7 @@ def test_the_sweep_command_leaves_no_process_behind_and_its_files_whole(tmp_path
                             start_new_session=True)  # its session holds every process it starts
     out, err = proc.communicate(timeout=300)
     assert proc.returncode == 0, err
-
-    def in_session() -> list[str]:
-        found = []
-        for p in psutil.process_iter(["pid", "cmdline"]):
-            try:
-                if os.getsid(p.pid) == proc.pid:
-                    found.append(" ".join(p.info["cmdline"] or [])[:120])
-            except OSError:  # gone meanwhile
-                pass
-        return found
-
-    deadline = time.monotonic() + 2.0  # multiprocessing's resource tracker ends when it sees its parent's pipe close
-    while in_session() and time.monotonic() < deadline:
-        time.sleep(0.05)
-    assert in_session() == []
+    assert left_in_session(proc.pid) == []
     assert "sweep small: 2 runs, 2 ok, 0 failed; 0 skipped" in out
     assert [row["status"] for row in read_table(tmp_path / "out" / "sweep.csv")] == ["ok", "ok"]
     for name in ("pareto.png", "spread.png"):
@@ -296,7 +300,6 @@ def test_ctrl_c_on_the_terminal_mid_sweep_keeps_what_ran_and_leaves_no_process(t
     import sys
     import time
 
-    import psutil
 
     path = write(tmp_path, f"""\
 name: long
@@ -324,18 +327,7 @@ grid:
     for name in ("pareto.png", "spread.png"):  # of the runs done
         assert (out / name).read_bytes()[:4] == b"\x89PNG"
     assert not list(out.glob("**/.*.part")) and not list(out.glob("**/*.tmp*"))
-    deadline = time.monotonic() + 2.0
-    left = ["?"]
-    while left and time.monotonic() < deadline:
-        left = []
-        for p in psutil.process_iter(["cmdline"]):
-            try:
-                if os.getsid(p.pid) == proc.pid:
-                    left.append(" ".join(p.info["cmdline"] or [])[:120])
-            except OSError:
-                pass
-        time.sleep(0.05)
-    assert left == []
+    assert left_in_session(proc.pid) == []
 
 
 @pytest.mark.fmu

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import secrets
 import tempfile
 from collections.abc import Iterator
 from pathlib import Path
@@ -45,8 +46,30 @@ def replacing(path: Path) -> Iterator[Path]:
 
 
 def atomic_write(path: Path, text: str | bytes) -> None:
-    with replacing(path) as tmp:
-        if isinstance(text, bytes):
-            tmp.write_bytes(text)
-        else:
-            tmp.write_text(text, encoding="utf-8")
+    """``text`` (UTF-8 if a str) written to ``path`` whole, as :func:`replacing` would, in fewer
+    system calls: the temporary file is made with the ordinary mode (0666 less the umask) in one
+    ``open`` and written through its descriptor. A sweep's client writes two small files a run
+    through it, serially: its cost bounds a large cluster's runs per second (docs/sweeps.md)."""
+    data = text.encode("utf-8") if isinstance(text, str) else bytes(text)
+    folder, name = os.path.split(os.fspath(path))
+    for _ in range(100):
+        tmp = os.path.join(folder, f".{name}.{secrets.token_hex(4)}.part")
+        try:
+            fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_CLOEXEC, 0o666)
+            break
+        except FileExistsError:
+            continue
+    else:
+        raise FileExistsError(f"{path}: no free temporary name beside it")
+    try:
+        try:
+            view = memoryview(data)
+            while view:
+                view = view[os.write(fd, view):]
+        finally:
+            os.close(fd)
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise

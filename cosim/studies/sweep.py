@@ -206,6 +206,7 @@ def write_run(folder: Path, run: Run, result: dict[str, Any]) -> dict[str, Any]:
     """Write one run's files, as :func:`~cosim.studies.cluster.run_batch` returned them, into
     ``folder`` (each atomically, ``metrics.json`` last: resume trusts it); return its metrics. A run
     that never reached a worker gets its scenario and its failure written here."""
+    fresh = not folder.exists()  # a new folder holds no older run's trace
     folder.mkdir(parents=True, exist_ok=True)
     metrics = result["metrics"]
     files = dict(result.get("files") or {})
@@ -215,7 +216,7 @@ def write_run(folder: Path, run: Run, result: dict[str, Any]) -> dict[str, Any]:
         files["scenario.yaml"] = yaml.dump(run.data, Dumper=sc.SAFE_DUMPER, sort_keys=False).encode()
     if "metrics.json" not in files:
         files["metrics.json"] = (json.dumps(metrics, indent=2) + "\n").encode()
-    for trace in TRACE_FILES.values():
+    for trace in () if fresh else TRACE_FILES.values():
         if trace not in files and (folder / trace).exists():
             (folder / trace).unlink()  # an older run's trace would not match these metrics
     for name in sorted(files, key=lambda n: n == "metrics.json"):

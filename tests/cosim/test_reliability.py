@@ -347,6 +347,29 @@ def test_temporary_names_are_unique_and_results_replace_in_one_step(tmp_path):
     assert target.read_text() in ("a", "b") and not list(tmp_path.glob(".*"))
 
 
+def test_atomic_write_makes_an_ordinary_file_whole_or_leaves_the_old_one(tmp_path, monkeypatch):
+    import errno
+
+    from cosim.execution import files
+
+    target = tmp_path / "metrics.json"
+    files.atomic_write(target, "caf\u00e9\n")
+    assert target.read_bytes() == "caf\u00e9\n".encode()
+    umask = os.umask(0)
+    os.umask(umask)
+    assert target.stat().st_mode & 0o777 == 0o666 & ~umask  # as any result file, not mkstemp's 0600
+    files.atomic_write(target, b"\x00" * 300_000)  # bytes, larger than one write may take
+    assert target.read_bytes() == b"\x00" * 300_000
+
+    def full(fd, data):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(files.os, "write", full)
+    with pytest.raises(OSError, match="No space left"):
+        files.atomic_write(target, b"new")
+    assert target.read_bytes() == b"\x00" * 300_000 and not list(tmp_path.glob(".*"))  # the old file, no temporary
+
+
 # ------------------------------------------------------------------------------------------
 # Output folders that cannot be written
 # ------------------------------------------------------------------------------------------

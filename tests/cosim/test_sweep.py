@@ -209,6 +209,9 @@ def test_the_client_writes_a_worker_s_files_as_they_came_and_makes_only_the_miss
     sw.write_run(tmp_path / "bare", run, {"metrics": metrics})  # a run that never reached a worker
     assert yaml.safe_load((tmp_path / "bare" / "scenario.yaml").read_text()) == data and len(emitted) == 1
     assert json.loads((tmp_path / "bare" / "metrics.json").read_text()) == metrics
+    (tmp_path / "bare" / "trace.csv").write_text("an older run's trace\n")  # a rerun into a folder in use
+    sw.write_run(tmp_path / "bare", run, {"metrics": metrics, "files": sent})
+    assert sorted(p.name for p in (tmp_path / "bare").iterdir()) == ["metrics.json", "scenario.yaml"]
 
 # ------------------------------------------------------------------------------------------
 # Runs (need the FMUs)

@@ -209,7 +209,7 @@ def _run_one(data: dict[str, Any], want: set[str], folder: Path | None) -> dict[
         result["metrics"] = {"status": "failed", "error": f"{type(exc).__name__}: {exc}", "wall_s": None}
         if "files" in want:
             result["files"] = {"metrics.json": (json.dumps(result["metrics"], indent=2) + "\n").encode(),
-                               "scenario.yaml": yaml.safe_dump(data, sort_keys=False).encode()}
+                               "scenario.yaml": yaml.dump(data, Dumper=sc.SAFE_DUMPER, sort_keys=False).encode()}
     result["total_s"] = time.perf_counter() - t0
     return result
 

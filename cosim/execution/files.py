@@ -45,17 +45,23 @@ def replacing(path: Path) -> Iterator[Path]:
         raise
 
 
+#: not inherited by child processes; bytes as they are (Windows would translate line ends)
+_NO_INHERIT_BINARY = getattr(os, "O_CLOEXEC", 0) | getattr(os, "O_BINARY", 0)
+
+
 def atomic_write(path: Path, text: str | bytes) -> None:
     """``text`` (UTF-8 if a str) written to ``path`` whole, as :func:`replacing` would, in fewer
     system calls: the temporary file is made with the ordinary mode (0666 less the umask) in one
     ``open`` and written through its descriptor. A sweep's client writes two small files a run
     through it, serially: its cost bounds a large cluster's runs per second (docs/sweeps.md)."""
+    if not isinstance(text, str | bytes | bytearray | memoryview):
+        raise TypeError(f"{path}: atomic_write takes str or bytes, not {type(text).__name__}")
     data = text.encode("utf-8") if isinstance(text, str) else bytes(text)
     folder, name = os.path.split(os.fspath(path))
     for _ in range(100):
         tmp = os.path.join(folder, f".{name}.{secrets.token_hex(4)}.part")
         try:
-            fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_CLOEXEC, 0o666)
+            fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL | _NO_INHERIT_BINARY, 0o666)
             break
         except FileExistsError:
             continue

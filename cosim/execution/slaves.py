@@ -20,6 +20,7 @@ warning that the bench left its operating domain when asked to (docs/model.md §
 
 from __future__ import annotations
 
+import atexit
 import functools
 import itertools
 import math
@@ -236,6 +237,7 @@ class FMUSlave:
 
         self.log.clear()
         self._unzipdir = extract(str(self.path), tempfile.mkdtemp(prefix=f"cosim-{self.name}-"))
+        _UNZIPPED.add(self._unzipdir)
         fmu = FMU2Slave(
             guid=self.description.guid,
             unzipDirectory=self._unzipdir,
@@ -297,7 +299,21 @@ class FMUSlave:
                 pass
         if self._unzipdir is not None:
             shutil.rmtree(self._unzipdir, ignore_errors=True)
+            _UNZIPPED.discard(self._unzipdir)
             self._unzipdir = None
+
+
+#: The folders FMUs were unzipped into and not yet removed: a slave kept for reuse (a Dask
+#: worker's, :mod:`cosim.studies.cluster`) is never closed, so they are removed at the process's
+#: exit. Only the folders: an instance is not freed there (a daemon thread may still step it).
+_UNZIPPED: set[str] = set()
+
+
+@atexit.register
+def _remove_unzipped() -> None:
+    for folder in list(_UNZIPPED):
+        shutil.rmtree(folder, ignore_errors=True)
+    _UNZIPPED.clear()
 
 
 _logging_slaves: weakref.WeakValueDictionary[int, FMUSlave] = weakref.WeakValueDictionary()

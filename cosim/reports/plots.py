@@ -497,7 +497,11 @@ def paper_figures(data: FigureData, out: Path, fmt: str = "png") -> list[Path]:
                 _stop(child, out)
             raise
         if child is not None:
-            _, status = os.waitpid(child, 0)
+            try:
+                _, status = os.waitpid(child, 0)
+            except BaseException:  # Ctrl-C while the child draws: stop it, no zombie, no temporary file
+                _stop(child, out)
+                raise
             if os.waitstatus_to_exitcode(status) != 0:  # draw them here, to raise the child's error
                 files.update({name: FIGURES[name](data, out, fmt) for name in SECOND_HALF})
             files.update({name: out / f"{name}.{fmt}" for name in SECOND_HALF})

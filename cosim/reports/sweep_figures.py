@@ -209,7 +209,11 @@ def write(data: SweepFigures, out: Path) -> list[Path]:
         raise
     if child is None:
         return [*files, spread(data, out)]
-    _, status = os.waitpid(child, 0)
+    try:
+        _, status = os.waitpid(child, 0)
+    except BaseException:  # Ctrl-C while the child draws: stop it, no zombie, no temporary file
+        stop_child(child, out, ("spread",))
+        raise
     if os.waitstatus_to_exitcode(status) != 0:
         spread(data, out)  # draw it here, to raise the child's error
     return [*files, out / "spread.png"]

@@ -42,7 +42,7 @@ import yaml
 
 from .. import scenario as sc
 from ..execution.files import atomic_write
-from ..execution.run import TRACE_FILES, check_output_folder
+from ..execution.run import TRACE_FILES, OutputError, check_output_folder
 from ..reports import drawing
 from ..reports.plots import import_matplotlib_meanwhile
 from ..reports.sweep_figures import METRICS, SweepFigures, bases, ok_values, pareto_front  # noqa: F401 (pareto_front: the API)
@@ -358,15 +358,21 @@ def run_sweep(
         bar.close()
         result = SweepResult(sweep, table_rows(sweep, runs, results), out, len(results) - skipped, skipped,
                              time.perf_counter() - wall0, workers, unable=unable)
-        out.mkdir(parents=True, exist_ok=True)
-        table_before = previous_text(out / "sweep.csv")
-        result.files.append(write_table(result, out / "sweep.csv"))
-        figures = [out / "pareto.png", out / "spread.png"]
-        if result.ran == 0 and table_before == previous_text(out / "sweep.csv") and all(f.is_file() for f in figures):
-            result.files += figures  # nothing new to draw (drawing them takes seconds)
-        else:
-            result.files += write_plots(result, out)  # while the pool closes (its workers stopping)
-        wait_closed()
+        try:
+            out.mkdir(parents=True, exist_ok=True)
+            table_before = previous_text(out / "sweep.csv")
+            result.files.append(write_table(result, out / "sweep.csv"))
+            figures = [out / "pareto.png", out / "spread.png"]
+            unchanged = result.ran == 0 and table_before == previous_text(out / "sweep.csv")
+            if unchanged and all(f.is_file() for f in figures):
+                result.files += figures  # nothing new to draw (drawing them takes seconds)
+            else:
+                try:
+                    result.files += write_plots(result, out)  # while the pool closes (its workers stopping)
+                except (drawing.FigureError, OSError) as exc:  # the table and the runs are written
+                    raise OutputError(f"{out}: cannot draw the figures: {exc}") from exc
+        finally:
+            wait_closed()
     return result
 
 

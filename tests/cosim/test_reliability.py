@@ -358,16 +358,26 @@ def test_atomic_write_makes_an_ordinary_file_whole_or_leaves_the_old_one(tmp_pat
     umask = os.umask(0)
     os.umask(umask)
     assert target.stat().st_mode & 0o777 == 0o666 & ~umask  # as any result file, not mkstemp's 0600
-    files.atomic_write(target, b"\x00" * 300_000)  # bytes, larger than one write may take
-    assert target.read_bytes() == b"\x00" * 300_000
+    with pytest.raises(TypeError, match="takes str or bytes, not int"):
+        files.atomic_write(target, 5)
+    import types
+
+    def short(fd, data):  # a write that takes at most 4 KiB a call, as a pipe or a signal may cut it
+        return os.write(fd, bytes(data[:4096]))
+
+    # files.os only (not the os module of the whole process, where other threads may write)
+    monkeypatch.setattr(files, "os", types.SimpleNamespace(**{**vars(os), "write": short}))
+    big = bytes(range(256)) * 1200  # 300 kB, 74 short writes
+    files.atomic_write(target, big)
+    assert target.read_bytes() == big
 
     def full(fd, data):
         raise OSError(errno.ENOSPC, "No space left on device")
 
-    monkeypatch.setattr(files.os, "write", full)
+    monkeypatch.setattr(files, "os", types.SimpleNamespace(**{**vars(os), "write": full}))
     with pytest.raises(OSError, match="No space left"):
         files.atomic_write(target, b"new")
-    assert target.read_bytes() == b"\x00" * 300_000 and not list(tmp_path.glob(".*"))  # the old file, no temporary
+    assert target.read_bytes() == big and not list(tmp_path.glob(".*"))  # the old file, no temporary
 
 
 # ------------------------------------------------------------------------------------------

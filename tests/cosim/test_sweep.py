@@ -275,17 +275,23 @@ def left_in_session(session: int, grace_s: float = 2.0) -> list[str]:
 def test_the_sweep_command_leaves_no_process_behind_and_its_files_whole(tmp_path):
     """The local cluster closes while the plots are drawn (on a thread the exit waits for), and
     the command's exit skips the final garbage collections (``gc.freeze``): after the command,
-    no process it started may still run and every file is whole."""
+    no process it started may still run, no FMU unzipped by its workers stays in their temporary
+    folder, and every file is whole."""
+    import os
     import subprocess
     import sys
 
     path = grid_sweep(tmp_path)
+    scratch = tmp_path / "tmp"  # the command's and its workers' temporary folders
+    scratch.mkdir()
     proc = subprocess.Popen([sys.executable, "-m", "cosim", "sweep", str(path), "--workers", "2", "--out",
                              str(tmp_path / "out")], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            start_new_session=True)  # its session holds every process it starts
+                            start_new_session=True,  # its session holds every process it starts
+                            env={**os.environ, "TMPDIR": str(scratch)})
     out, err = proc.communicate(timeout=300)
     assert proc.returncode == 0, err
     assert left_in_session(proc.pid) == []
+    assert list(scratch.glob("cosim-*")) == []  # the workers' unzipped FMUs went with them
     assert "sweep small: 2 runs, 2 ok, 0 failed; 0 skipped" in out
     assert [row["status"] for row in read_table(tmp_path / "out" / "sweep.csv")] == ["ok", "ok"]
     for name in ("pareto.png", "spread.png"):
@@ -374,6 +380,24 @@ def test_resume_skips_the_runs_done_and_retries_failed_ones_only_when_asked(tmp_
     grown = grid_sweep(tmp_path, values="[0.01, 0.02, 0.04]", extra="  bench.h_max: [5.0e-5]\n")
     extended = sw.run_sweep(grown, out, in_process=True, progress=False)
     assert (extended.ran, extended.skipped) == (1, 2)
+
+
+@pytest.mark.fmu
+def test_figures_that_cannot_be_drawn_are_one_line_and_the_table_is_kept(tmp_path, capsys, monkeypatch):
+    import errno
+
+    from cosim.reports import sweep_figures
+
+    def full(data, out):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(sweep_figures, "write", full)
+    path = grid_sweep(tmp_path, values="[0.01]")
+    assert cli.main(["sweep", str(path), "--in-process", "--out", str(tmp_path / "out")]) == cli.EXIT_RUN_FAILED
+    err = capsys.readouterr().err
+    assert err.strip() == (f"cosim sweep: --out {tmp_path / 'out'}: cannot draw the figures: "
+                           "[Errno 28] No space left on device"), err
+    assert [row["status"] for row in read_table(tmp_path / "out" / "sweep.csv")] == ["ok"]
 
 
 @pytest.mark.fmu

@@ -4,7 +4,6 @@ of a run drawn from the reduced data rather than from the trace."""
 from __future__ import annotations
 
 import itertools
-import json
 import os
 import subprocess
 import sys
@@ -19,6 +18,8 @@ from cosim import scenario as sc
 from cosim.reports import golden, plots
 from cosim.reports.plots import Envelope, FigureData
 
+from . import forks as fork_checks
+from .forks import counting_forks, reaped
 from .mock import PDController, mock_bench
 from .test_master import small_scenario
 
@@ -195,39 +196,8 @@ def stub(data, out, fmt, name="stub"):
 
 
 def in_a_new_interpreter(check: str, folder: Path) -> dict:
-    """What ``check`` (a function of this module) reports, run in a new interpreter on ``folder``.
-
-    The figures fork only where no other thread is alive, which this process need not be (a Dask
-    cluster started by an earlier test leaves a thread behind): the fork is proven in a new one.
-    """
-    code = f"import json, sys; from tests.cosim.test_plots import {check}; print(json.dumps({check}(sys.argv[1])))"
-    proc = subprocess.run([sys.executable, "-c", code, str(folder)], capture_output=True, text=True, timeout=600,
-                          cwd=ROOT)
-    assert proc.returncode == 0, proc.stderr
-    return json.loads(proc.stdout.splitlines()[-1])
-
-
-def counting_forks() -> list[int]:
-    """Make ``os.fork`` note each child's pid (in a process of its own: nothing to undo)."""
-    forks: list[int] = []
-    fork = os.fork
-
-    def counting_fork():
-        pid = fork()
-        if pid:
-            forks.append(pid)
-        return pid
-
-    os.fork = counting_fork
-    return forks
-
-
-def reaped(pid: int) -> bool:
-    try:
-        os.waitpid(pid, os.WNOHANG)
-    except ChildProcessError:
-        return True
-    return False
+    """What ``check`` (a function of this module) reports, run in a new interpreter on ``folder``."""
+    return fork_checks.in_a_new_interpreter("test_plots", check, folder)
 
 
 def forked_drawing(folder: str) -> dict:

@@ -6,18 +6,16 @@ alive, which the test process need not be (a Dask cluster of an earlier test lea
 
 from __future__ import annotations
 
-import json
 import os
 import signal
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 
 from cosim.reports import sweep_figures as sf
 
-ROOT = Path(__file__).resolve().parents[2]
+from . import forks as fork_checks
+from .forks import counting_forks, reaped
 
 
 def table() -> sf.SweepFigures:
@@ -36,34 +34,7 @@ def table() -> sf.SweepFigures:
 
 
 def in_a_new_interpreter(check: str, folder: Path) -> dict:
-    code = (f"import json, sys; from tests.cosim.test_sweep_figures import {check}; "
-            f"print(json.dumps({check}(sys.argv[1])))")
-    proc = subprocess.run([sys.executable, "-c", code, str(folder)], capture_output=True, text=True, timeout=300,
-                          cwd=ROOT)
-    assert proc.returncode == 0, proc.stderr
-    return json.loads(proc.stdout.splitlines()[-1])
-
-
-def counting_forks() -> list[int]:
-    forks: list[int] = []
-    fork = os.fork
-
-    def counting_fork():
-        pid = fork()
-        if pid:
-            forks.append(pid)
-        return pid
-
-    os.fork = counting_fork
-    return forks
-
-
-def reaped(pid: int) -> bool:
-    try:
-        os.waitpid(pid, os.WNOHANG)
-    except ChildProcessError:
-        return True
-    return False
+    return fork_checks.in_a_new_interpreter("test_sweep_figures", check, folder, timeout=300)
 
 
 def pixels(path: Path) -> np.ndarray:

@@ -5,8 +5,10 @@ import sys
 
 
 def main() -> int:
-    """The ``cosim`` command (the console script): a ``cosim run`` first forks the process that
-    will draw its figures, before the modules load (:mod:`cosim.reports.drawing`).
+    """The ``cosim`` command (the console script): a ``cosim run`` or ``cosim sweep`` first forks
+    the process that will draw its figures, before the modules load (:mod:`cosim.reports.drawing`);
+    a ``cosim sweep`` or ``cosim calibrate`` on a local cluster then starts the server its worker
+    processes will be forked from, which imports their modules meanwhile (:mod:`cosim.studies.prefork`).
 
     When the command is done, the objects it made are frozen out of the garbage collector
     (``gc.freeze``): the interpreter's exit then skips the full collections of everything the
@@ -14,8 +16,10 @@ def main() -> int:
     project's machine, docs/performance.md). The exit still joins the threads, runs the ``atexit``
     handlers and frees what is not in a reference cycle; the command's files are all closed by then."""
     from .reports import drawing
+    from .studies import prefork
 
     drawing.start(sys.argv[1:])
+    prefork.start(sys.argv[1:])
     from .cli import main as cli_main
 
     try:

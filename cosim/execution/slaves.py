@@ -24,6 +24,7 @@ import atexit
 import functools
 import itertools
 import math
+import os
 import re
 import shutil
 import tempfile
@@ -237,7 +238,7 @@ class FMUSlave:
 
         self.log.clear()
         self._unzipdir = extract(str(self.path), tempfile.mkdtemp(prefix=f"cosim-{self.name}-"))
-        _UNZIPPED.add(self._unzipdir)
+        _unzipped(self._unzipdir)
         fmu = FMU2Slave(
             guid=self.description.guid,
             unzipDirectory=self._unzipdir,
@@ -307,6 +308,22 @@ class FMUSlave:
 #: worker's, :mod:`cosim.studies.cluster`) is never closed, so they are removed at the process's
 #: exit. Only the folders: an instance is not freed there (a daemon thread may still step it).
 _UNZIPPED: set[str] = set()
+#: the process that registered :func:`_remove_unzipped` with multiprocessing
+_finalized_in: int | None = None
+
+
+def _unzipped(folder: str) -> None:
+    """Remember ``folder`` for removal at exit. A process forked by multiprocessing (a Dask worker
+    forked from the fork server, :mod:`cosim.studies.prefork`) leaves by ``os._exit``, without
+    the ``atexit`` handlers, but after multiprocessing's own finalisers: register there too, once
+    per process (a fork starts with the registry emptied)."""
+    global _finalized_in
+    from multiprocessing import util
+
+    _UNZIPPED.add(folder)
+    if _finalized_in != os.getpid():
+        util.Finalize(None, _remove_unzipped, exitpriority=10)
+        _finalized_in = os.getpid()
 
 
 @atexit.register

@@ -487,7 +487,11 @@ def open_pool(scheduler: str | None = None, workers: int | None = None, timeout:
     where = scheduler or "(local cluster)"
     try:
         if scheduler is None:
-            with _ignore_ctrl_c():
+            import dask
+
+            from . import prefork
+
+            with _ignore_ctrl_c(), dask.config.set(prefork.dask_config()):
                 cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
                                        processes=True, host="127.0.0.1", dashboard_address="127.0.0.1:0",
                                        silence_logs=logging.ERROR)

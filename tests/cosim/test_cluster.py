@@ -201,6 +201,89 @@ def makespan(costs: list[int], groups: list[list[int]], workers: int) -> int:
     return max(free)
 
 
+# ------------------------------------------------------------------------------------------
+# A local cluster's workers, forked from the server the cosim command starts (cosim.studies.prefork)
+# ------------------------------------------------------------------------------------------
+
+
+def test_only_a_command_that_may_start_a_local_cluster_starts_the_fork_server():
+    from cosim.studies import prefork
+
+    assert prefork.wanted(["sweep", "s.yaml"]) and prefork.wanted(["calibrate", "c.yaml", "--workers", "2"])
+    assert prefork.wanted(["sweep", "s.yaml", "--out", "--scheduler-notes"])  # a folder's name, not the option
+    for argv in ([], ["run"], ["run", "--scheduler", "x"], ["sweep", "s.yaml", "--scheduler", "tcp://h:8786"],
+                 ["sweep", "s.yaml", "--scheduler=tcp://h:8786"], ["calibrate", "c.yaml", "--in-process"],
+                 ["sweep", "-h"], ["golden"]):
+        assert not prefork.wanted(argv), argv
+
+
+def _local_workers(folder: str, prestart: bool) -> dict:
+    """Where a local cluster's two workers come from and what they inherited, and their runs'
+    metrics against the same runs in this process (run in a new interpreter)."""
+    import psutil
+
+    from cosim.studies import prefork
+    from fmu_plant.build import build_all
+
+    started = prefork.start(["sweep", "s.yaml", "--workers", "2"]) if prestart else False
+    fmus = Path(build_all()["ElectropneumaticBench"]).parent
+    runs = [scenario_data(0.2, controller__eps_s=eps) for eps in (0.01, 0.02, 0.04)]
+    with cluster.open_pool(workers=2, timeout=120, fmu_dir=fmus) as pool:
+        client = pool.client
+        parents = list(client.run(os.getppid).values())
+        handlers = client.run(signal.getsignal, signal.SIGINT).values()
+        seen = {
+            "started": started,
+            "serving": pool.workers,
+            "parents": [" ".join(psutil.Process(p).cmdline()) for p in parents],
+            "parents_parent_is_me": [psutil.Process(p).ppid() == os.getpid() for p in parents],
+            "parent_is_me": [p == os.getpid() for p in parents],
+            "sigint_ignored": [int(h) == int(signal.SIG_IGN) for h in handlers],
+            "blas_threads": list(client.run(os.environ.get, "OPENBLAS_NUM_THREADS").values()),
+            "on_workers": [r["metrics"] for _, r in sorted(pool.map(runs))],
+        }
+    seen["here"] = [r["metrics"] for r in cluster.run_batch(runs, fmus=str(fmus))]
+    return seen
+
+
+def forked_local_workers(folder: str) -> dict:
+    return _local_workers(folder, prestart=True)
+
+
+def spawned_local_workers(folder: str) -> dict:
+    return _local_workers(folder, prestart=False)
+
+
+def _same_runs(seen: dict) -> None:
+    def without_time(metrics: dict) -> dict:
+        return {k: v for k, v in metrics.items() if k not in ("wall_s", "real_time_factor")}
+
+    assert [m["status"] for m in seen["on_workers"]] == ["ok"] * 3
+    assert [without_time(m) for m in seen["on_workers"]] == [without_time(m) for m in seen["here"]]
+
+
+def test_a_local_clusters_workers_forked_from_the_server_ignore_ctrl_c_and_give_the_runs_bits(tmp_path):
+    from tests.cosim.forks import in_a_new_interpreter
+
+    seen = in_a_new_interpreter("test_cluster", "forked_local_workers", tmp_path)
+    assert seen["started"] and seen["serving"] == 2
+    assert all("forkserver" in cmdline for cmdline in seen["parents"]), seen["parents"]
+    assert seen["parents_parent_is_me"] == [True, True]  # the server is the command's child
+    assert seen["sigint_ignored"] == [True, True]  # a Ctrl-C is the client's to handle
+    assert seen["blas_threads"] == ["1", "1"]  # as Dask's nanny sets before spawning a worker
+    _same_runs(seen)
+
+
+def test_without_the_server_a_local_clusters_workers_are_spawned_as_dask_does(tmp_path):
+    from tests.cosim.forks import in_a_new_interpreter
+
+    seen = in_a_new_interpreter("test_cluster", "spawned_local_workers", tmp_path)
+    assert not seen["started"] and seen["serving"] == 2
+    assert seen["parent_is_me"] == [True, True]
+    assert seen["sigint_ignored"] == [True, True]
+    _same_runs(seen)
+
+
 def test_run_batch_refuses_an_unknown_want():
     with pytest.raises(ValueError, match=r"want: unknown \['plots'\]; known"):
         cluster.run_batch([], want=("plots",))

@@ -1,6 +1,6 @@
 """Benchmark of sweeps on Dask: scaling from 1 to 2 workers, and a projection to 100 and 1000.
 
-    python benchmarks/bench_sweep.py [--reps 3] [--duration 5]
+    python benchmarks/bench_sweep.py [--reps 3] [--duration 5] [--baseline CHECKOUT]
 
 The sweep is ``scenarios/sweeps/eps-bands.yaml`` (the switching law over a 4 x 4 grid of its bands)
 with its runs cut to ``--duration`` seconds. Measured in one invocation, each figure the median of
@@ -24,6 +24,14 @@ minute to minute: the load average is printed before and after):
   interpreter, imports, planning, the runs, the plots and its exit), alternated likewise;
 * the whole command: ``cosim sweep --workers N`` in a child process, start-up, its own cluster
   and the plots included;
+* with ``--baseline CHECKOUT`` (a worktree of an older commit, ``git worktree add ../old COMMIT``),
+  the whole command of that checkout and of this one, alternated within each repetition: a
+  change's gain measured side by side;
+* the whole command's fixed part: the same command on the same 16 runs cut to
+  :data:`FLOOR_DURATION` (the runs' own cost nearly nil): its interpreter, imports, FMUs checked,
+  cluster, planning, table, figures and exit. With the fixed part ``S`` the same for 1 and 2
+  workers and the runs ``R`` (1 worker) halved exactly, the speed-up ``(S + R) / (S + R/2)``
+  reaches 1.5 only where ``S <= R / 2``: the benchmark prints both;
 * the costs behind the projection, on the warm 2-worker cluster: the per-run cost on a worker
   outside the master loop (``total_s - wall_s``), the round trip of an empty batch (the per-task
   cost as this machine sees it: client, scheduler, worker and back), the client's cost per run
@@ -62,15 +70,19 @@ EPS_BANDS = ROOT / "scenarios" / "sweeps" / "eps-bands.yaml"
 DASK_TASK_S = 1e-3  # https://distributed.dask.org/en/latest/ : "Each task suffers about 1ms of overhead"
 
 
-def sweep_file(folder: Path, duration: float) -> Path:
+def sweep_file(folder: Path, duration: float, file: str = "sweep.yaml") -> Path:
     """eps-bands.yaml with its runs cut to ``duration`` and its base given by absolute path."""
     data = yaml.safe_load(EPS_BANDS.read_text())
     data["name"] = f"{data['name']}-{duration:g}s"
     data["base"] = str((EPS_BANDS.parent / data["base"]).resolve())
     data["overrides"] = {**data.get("overrides", {}), "duration": duration}
-    path = folder / "sweep.yaml"
+    path = folder / file
     path.write_text(yaml.safe_dump(data, sort_keys=False))
     return path
+
+
+#: each run's simulated time in the sweep that measures the whole command's fixed part (s)
+FLOOR_DURATION = 0.01
 
 
 def load() -> str:
@@ -149,17 +161,12 @@ def warm_clusters(path: Path, sizes: tuple[int, ...], reps: int, tmp: Path) -> d
     speed drifts, as a shared VM's does from minute to minute, then weighs on every size alike);
     with the costs behind the projection measured on the largest."""
     import contextlib
-    import logging
-
-    from distributed import LocalCluster
 
     from cosim.studies import cluster as cl
     from cosim.studies.sweep import plan, run_sweep, write_run
 
     with contextlib.ExitStack() as stack:
-        address = {n: stack.enter_context(LocalCluster(
-            n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
-            dashboard_address="127.0.0.1:0", silence_logs=logging.ERROR)).scheduler_address for n in sizes}
+        address = {n: stack.enter_context(cl.local_cluster(n)).scheduler_address for n in sizes}
         for n in sizes:
             run_sweep(path, tmp / f"warm-{n}", scheduler=address[n], progress=False)
         runs_s: dict[int, list[float]] = {n: [] for n in sizes}
@@ -199,9 +206,10 @@ def warm_clusters(path: Path, sizes: tuple[int, ...], reps: int, tmp: Path) -> d
     return figures
 
 
-def command(path: Path, options: list[str], out: Path) -> float:
-    """Wall time of ``cosim sweep PATH OPTIONS --out OUT`` in a child process, start to exit."""
-    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+def command(path: Path, options: list[str], out: Path, root: Path = ROOT) -> float:
+    """Wall time of ``cosim sweep PATH OPTIONS --out OUT`` in a child process, start to exit, with
+    the package of the checkout ``root``."""
+    env = {**os.environ, "PYTHONPATH": str(root)}
     t0 = time.perf_counter()
     proc = subprocess.run([sys.executable, "-m", "cosim", "sweep", str(path), *options, "--out", str(out)],
                           capture_output=True, text=True, env=env, timeout=900)
@@ -210,14 +218,21 @@ def command(path: Path, options: list[str], out: Path) -> float:
     return wall
 
 
-def whole_commands(path: Path, sizes: tuple[int, ...], reps: int, tmp: Path) -> dict[int, float]:
+def whole_commands(path: Path, sizes: tuple[int, ...], reps: int, tmp: Path, roots: tuple[Path, ...] = (ROOT,)
+                   ) -> dict:
     """Median wall time of ``cosim sweep --workers N`` (its own local cluster) in a child process,
-    into fresh folders, for each N in ``sizes``, alternated within each repetition."""
-    times: dict[int, list[float]] = {n: [] for n in sizes}
+    into fresh folders, for each N in ``sizes``, alternated within each repetition: ``{N: s}``;
+    with several checkouts ``roots``, each command of each in turn, ``{(root, N): s}``."""
+    times: dict = {(root, n): [] for root in roots for n in sizes}
+    if roots != (ROOT,):  # each checkout's first command builds its FMUs and kernels: not timed
+        for k, root in enumerate(roots):
+            command(path, ["--workers", "1"], tmp / f"cmd-{k}-warm", root)
     for rep in range(reps):
-        for n in sizes:
-            times[n].append(command(path, ["--workers", str(n)], tmp / f"cmd-{n}-{rep}"))
-    return {n: statistics.median(t) for n, t in times.items()}
+        for k, root in enumerate(roots):
+            for n in sizes:
+                times[root, n].append(command(path, ["--workers", str(n)], tmp / f"cmd-{k}-{n}-{rep}", root))
+    medians = {key: statistics.median(t) for key, t in times.items()}
+    return {n: medians[ROOT, n] for n in sizes} if roots == (ROOT,) else medians
 
 
 def projection(f: dict, n_steps: int) -> list[str]:
@@ -244,6 +259,9 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--reps", type=int, default=3)
     p.add_argument("--duration", type=float, default=5.0, help="each run's simulated time (s)")
+    p.add_argument("--baseline", type=Path, metavar="CHECKOUT",
+                   help="another checkout (a git worktree of an older commit) whose whole command is timed "
+                        "alternately with this one's")
     p.add_argument("--loop-child", nargs=3, metavar=("SWEEP", "PART", "PARTS"), help=argparse.SUPPRESS)
     args = p.parse_args()
     if args.loop_child:
@@ -260,6 +278,7 @@ def main() -> None:
         machine = machine_ceiling(path, args.reps)
         warm = warm_clusters(path, (1, 2), args.reps, tmp)
         cmd = whole_commands(path, (1, 2), args.reps, tmp)
+        floor = whole_commands(sweep_file(tmp, FLOOR_DURATION, "floor.yaml"), (1, 2), args.reps, tmp / "floor")
         print(f"{'':<40}{'1 worker':>12}{'2 workers':>12}{'speed-up':>10}")
         rows = [("warm cluster, the runs", "runs_s"), ("warm cluster, the call (+plots)", "call_s")]
         for label, key in rows:
@@ -268,6 +287,19 @@ def main() -> None:
         a, b = warm[1]["command_s"], warm[2]["command_s"]
         print(f"{'warm cluster, cosim sweep --scheduler':<40}{a:>11.2f}s{b:>11.2f}s{a / b:>9.2f}x")
         print(f"{'whole command, cosim sweep --workers':<40}{cmd[1]:>11.2f}s{cmd[2]:>11.2f}s{cmd[1] / cmd[2]:>9.2f}x")
+        print(f"{f'whole command, runs of {FLOOR_DURATION:g} s':<40}{floor[1]:>11.2f}s{floor[2]:>11.2f}s"
+              f"{floor[1] / floor[2]:>9.2f}x")
+        r1 = warm[1]["runs_s"]
+        print(f"the whole command's fixed part (its runs of {FLOOR_DURATION:g} s): {floor[1]:.2f} s with 1 worker, "
+              f"{floor[2]:.2f} s with 2; with the runs ({r1:.2f} s on 1 warm worker) halved exactly, 1.5x needs "
+              f"a fixed part of at most {r1 / 2:.2f} s; the fixed parts measured allow at most "
+              f"{(floor[1] + r1) / (floor[2] + r1 / 2):.2f}x")
+        if args.baseline is not None:
+            base = args.baseline.resolve()
+            side = whole_commands(path, (1, 2), args.reps, tmp / "side", (base, ROOT))
+            for root, label in ((base, f"baseline {base.name}"), (ROOT, "this checkout")):
+                a, b = side[root, 1], side[root, 2]
+                print(f"{f'whole command, {label}':<40}{a:>11.2f}s{b:>11.2f}s{a / b:>9.2f}x")
         machine_x = machine["alone_s"] / machine["pair_s"]
         dask_x = warm[1]["runs_s"] / warm[2]["runs_s"]
         print(f"the machine's parallel ceiling (no Dask): the {len(walls)} runs as plain loops take "

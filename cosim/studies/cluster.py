@@ -466,6 +466,22 @@ def wait_closed(timeout: float | None = None) -> None:
         _CLOSING.pop().join(timeout)
 
 
+def local_cluster(workers: int):
+    """A ``LocalCluster`` of ``workers`` single-threaded processes on 127.0.0.1, the dashboard on a
+    free port, its workers ignoring SIGINT (:func:`_ignore_ctrl_c`) and forked from the fork
+    server if the ``cosim`` command started one (:mod:`cosim.studies.prefork`)."""
+    import logging
+
+    import dask
+    from distributed import LocalCluster
+
+    from . import prefork
+
+    with _ignore_ctrl_c(), dask.config.set(prefork.dask_config()):
+        return LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
+                            dashboard_address="127.0.0.1:0", silence_logs=logging.ERROR)
+
+
 @contextlib.contextmanager
 def open_pool(scheduler: str | None = None, workers: int | None = None, timeout: float = 60.0,
               fmu_dir: str | Path | None = None, close_later: bool = False) -> Iterator[Pool]:
@@ -474,9 +490,7 @@ def open_pool(scheduler: str | None = None, workers: int | None = None, timeout:
     or with ``close_later`` on a thread (a local cluster's workers take a few tenths of a second
     to stop, time the caller can spend drawing), which :func:`wait_closed` joins and which the
     interpreter waits for at exit (it is not a daemon), so no worker outlives the command."""
-    import logging
-
-    from distributed import Client, LocalCluster
+    from distributed import Client
 
     if fmu_dir is None:
         from fmu_plant.build import build_all
@@ -487,14 +501,7 @@ def open_pool(scheduler: str | None = None, workers: int | None = None, timeout:
     where = scheduler or "(local cluster)"
     try:
         if scheduler is None:
-            import dask
-
-            from . import prefork
-
-            with _ignore_ctrl_c(), dask.config.set(prefork.dask_config()):
-                cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
-                                       processes=True, host="127.0.0.1", dashboard_address="127.0.0.1:0",
-                                       silence_logs=logging.ERROR)
+            cluster = local_cluster(workers or os.cpu_count() or 1)
             client = Client(cluster)
         else:
             client = Client(scheduler, timeout=min(timeout, 10.0))

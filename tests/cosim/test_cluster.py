@@ -284,6 +284,32 @@ def test_without_the_server_a_local_clusters_workers_are_spawned_as_dask_does(tm
     _same_runs(seen)
 
 
+def test_the_calibrate_command_on_its_forked_local_cluster_gives_the_in_process_answer(tmp_path):
+    """``cosim calibrate`` without ``--scheduler``: its own local cluster of 2 workers forked from
+    the fork server; the answer is the in-process one, and nothing it started outlives it."""
+    from cosim.studies import calibrate as cb
+    from tests.cosim.test_calibrate import _tool, write_calibration
+    from tests.cosim.test_sweep import left_in_session
+
+    tool = _tool()
+    tool.make_trace(tmp_path / "trace.csv", duration=0.4)
+    path = write_calibration(tmp_path, parameters={"bench.u_db": [0.0, 0.5]}, evaluations=10,
+                             fit=("y", "p_P", "p_N"), start_samples=round(tool.REST / tool.STEP))
+    here = cb.run_calibration(path, tmp_path / "here", in_process=True, progress=False)
+    temp = tmp_path / "tmp"
+    temp.mkdir()
+    proc = subprocess.Popen([sys.executable, "-m", "cosim", "calibrate", str(path), "--workers", "2",
+                             "--out", str(tmp_path / "there")], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, cwd=tmp_path, start_new_session=True, env={**os.environ, "TMPDIR": str(temp)})
+    _, err = proc.communicate(timeout=600)
+    assert proc.returncode == 0, err
+    there = json.loads((tmp_path / "there" / "calibration.json").read_text())
+    assert here.ok and there["status"] == here.status and there["workers"] == 2
+    assert there["parameters"] == here.parameters and there["loss"] == here.loss
+    assert left_in_session(proc.pid) == []
+    assert [p.name for p in temp.iterdir() if p.name.startswith("cosim-")] == []
+
+
 def test_run_batch_refuses_an_unknown_want():
     with pytest.raises(ValueError, match=r"want: unknown \['plots'\]; known"):
         cluster.run_batch([], want=("plots",))

@@ -16,7 +16,8 @@ on the terminal reaches the whole process group, and stopping the workers is the
 and with the environment Dask's nanny gives a spawned worker by default
 (``distributed.nanny.pre-spawn-environ``: one BLAS thread, malloc trimming, a fixed hash seed),
 which a fork server would otherwise not pass on. The server ends when the command's process does
-(multiprocessing closes its pipe).
+(multiprocessing closes the pipe it watches; a command that ends before the server's imports are
+done, which takes the client longer than the server, leaves it to end when they are).
 
 Only the ``cosim`` command starts it: :func:`cosim.studies.sweep.run_sweep` called from Python
 starts its workers the usual way (spawned), unless the caller called :func:`start` first.
@@ -72,6 +73,9 @@ def start(argv: list[str] | None = None) -> bool:
     if not wanted(sys.argv[1:] if argv is None else argv):
         return False
     import multiprocessing
+
+    if "forkserver" not in multiprocessing.get_all_start_methods():  # Windows: spawned workers
+        return False
     from multiprocessing import forkserver
 
     multiprocessing.set_forkserver_preload(list(PRELOAD))
@@ -84,7 +88,7 @@ def start(argv: list[str] | None = None) -> bool:
     try:
         forkserver.ensure_running()
         _started = True
-    except OSError:  # no fork server: the workers are spawned, as from Python
+    except (OSError, ImportError):  # no fork server (no temporary folder for its socket): spawned workers
         _started = False
     finally:
         signal.signal(signal.SIGINT, previous)

@@ -31,7 +31,8 @@ minute to minute: the load average is printed before and after):
   :data:`FLOOR_DURATION` (the runs' own cost nearly nil): its interpreter, imports, FMUs checked,
   cluster, planning, table, figures and exit. With the fixed part ``S`` the same for 1 and 2
   workers and the runs ``R`` (1 worker) halved exactly, the speed-up ``(S + R) / (S + R/2)``
-  reaches 1.5 only where ``S <= R / 2``: the benchmark prints both;
+  reaches 1.5 only where ``S <= R / 2``: the benchmark prints both (an estimate: the fixed part
+  and the runs are timed in separate blocks of the invocation);
 * the costs behind the projection, on the warm 2-worker cluster: the per-run cost on a worker
   outside the master loop (``total_s - wall_s``), the round trip of an empty batch (the per-task
   cost as this machine sees it: client, scheduler, worker and back), the client's cost per run
@@ -211,8 +212,9 @@ def command(path: Path, options: list[str], out: Path, root: Path = ROOT) -> flo
     the package of the checkout ``root``."""
     env = {**os.environ, "PYTHONPATH": str(root)}
     t0 = time.perf_counter()
+    # in root: `python -m` puts the working folder first on sys.path, before PYTHONPATH
     proc = subprocess.run([sys.executable, "-m", "cosim", "sweep", str(path), *options, "--out", str(out)],
-                          capture_output=True, text=True, env=env, timeout=900)
+                          capture_output=True, text=True, env=env, timeout=900, cwd=root)
     wall = time.perf_counter() - t0
     assert proc.returncode == 0, proc.stderr
     return wall
@@ -292,7 +294,7 @@ def main() -> None:
         r1 = warm[1]["runs_s"]
         print(f"the whole command's fixed part (its runs of {FLOOR_DURATION:g} s): {floor[1]:.2f} s with 1 worker, "
               f"{floor[2]:.2f} s with 2; with the runs ({r1:.2f} s on 1 warm worker) halved exactly, 1.5x needs "
-              f"a fixed part of at most {r1 / 2:.2f} s; the fixed parts measured allow at most "
+              f"a fixed part of at most {r1 / 2:.2f} s; the fixed parts measured allow about "
               f"{(floor[1] + r1) / (floor[2] + r1 / 2):.2f}x")
         if args.baseline is not None:
             base = args.baseline.resolve()

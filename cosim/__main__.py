@@ -25,6 +25,7 @@ def main() -> int:
     try:
         return cli_main()
     finally:
+        prefork.stop()
         gc.freeze()
 
 

@@ -18,6 +18,14 @@ from .execution import stop_signals  # the package alone, which loads nothing he
 def _stopped_while_starting(signum, _frame) -> None:
     # Ctrl-C or SIGTERM while the modules load: nothing is written yet; one line, no traceback.
     print(f"cosim: interrupted by {signal.Signals(signum).name} while starting", file=sys.stderr)
+    # os._exit skips multiprocessing's finalisers: remove the folder of the fork server's socket
+    # (cosim.studies.prefork) here, if the command made one
+    tempdir = sys.modules["multiprocessing.process"].current_process()._config.get("tempdir") \
+        if "multiprocessing.process" in sys.modules else None
+    if tempdir:
+        import shutil
+
+        shutil.rmtree(tempdir, ignore_errors=True)
     os._exit(128 + signum)
 
 

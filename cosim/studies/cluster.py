@@ -477,7 +477,8 @@ def local_cluster(workers: int):
 
     from . import prefork
 
-    with _ignore_ctrl_c(), dask.config.set(prefork.dask_config()):
+    dask.config.set(prefork.dask_config())  # for the nannies' restarts too, not only their start
+    with _ignore_ctrl_c():
         return LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
                             dashboard_address="127.0.0.1:0", silence_logs=logging.ERROR)
 

@@ -210,10 +210,11 @@ def test_only_a_command_that_may_start_a_local_cluster_starts_the_fork_server():
     from cosim.studies import prefork
 
     assert prefork.wanted(["sweep", "s.yaml"]) and prefork.wanted(["calibrate", "c.yaml", "--workers", "2"])
-    assert prefork.wanted(["sweep", "s.yaml", "--out", "--scheduler-notes"])  # a folder's name, not the option
+    assert prefork.wanted(["sweep", "s.yaml", "--out", "scheduler"])  # a folder's name, not the option
     for argv in ([], ["run"], ["run", "--scheduler", "x"], ["sweep", "s.yaml", "--scheduler", "tcp://h:8786"],
                  ["sweep", "s.yaml", "--scheduler=tcp://h:8786"], ["calibrate", "c.yaml", "--in-process"],
-                 ["sweep", "-h"], ["golden"]):
+                 ["sweep", "s.yaml", "--sched", "tcp://h:8786"], ["sweep", "s.yaml", "--in"],  # argparse's prefixes
+                 ["sweep", "-h"], ["sweep", "--he"], ["golden"]):
         assert not prefork.wanted(argv), argv
 
 
@@ -239,9 +240,25 @@ def _local_workers(folder: str, prestart: bool) -> dict:
             "parents_parent_is_me": [psutil.Process(p).ppid() == os.getpid() for p in parents],
             "parent_is_me": [p == os.getpid() for p in parents],
             "sigint_ignored": [int(h) == int(signal.SIG_IGN) for h in handlers],
-            "blas_threads": list(client.run(os.environ.get, "OPENBLAS_NUM_THREADS").values()),
+            # the server imported numpy: with OpenBLAS told to use one thread it has no pool of threads
+            "parents_threads": [psutil.Process(p).num_threads() for p in parents],
             "on_workers": [r["metrics"] for _, r in sorted(pool.map(runs))],
         }
+        if not prestart:
+            return seen | {"here": [r["metrics"] for r in cluster.run_batch(runs, fmus=str(fmus))]}
+        # a worker that dies is restarted by its nanny: forked again, and ignoring SIGINT again
+        victim = next(iter(client.run(os.getpid).values()))
+        os.kill(victim, signal.SIGKILL)
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline:
+            pids = [p for p in client.run(os.getpid, on_error="return").values() if isinstance(p, int)]
+            if len(pids) == 2 and victim not in pids:
+                break
+            time.sleep(0.2)
+        seen["restarted_parents"] = [" ".join(psutil.Process(p).cmdline())
+                                     for p in client.run(os.getppid, on_error="return").values() if isinstance(p, int)]
+        seen["restarted_sigint_ignored"] = [int(h) == int(signal.SIG_IGN) for h in client.run(
+            signal.getsignal, signal.SIGINT, on_error="return").values() if not isinstance(h, BaseException)]
     seen["here"] = [r["metrics"] for r in cluster.run_batch(runs, fmus=str(fmus))]
     return seen
 
@@ -270,7 +287,10 @@ def test_a_local_clusters_workers_forked_from_the_server_ignore_ctrl_c_and_give_
     assert all("forkserver" in cmdline for cmdline in seen["parents"]), seen["parents"]
     assert seen["parents_parent_is_me"] == [True, True]  # the server is the command's child
     assert seen["sigint_ignored"] == [True, True]  # a Ctrl-C is the client's to handle
-    assert seen["blas_threads"] == ["1", "1"]  # as Dask's nanny sets before spawning a worker
+    assert seen["parents_threads"] == [1, 1]  # OpenBLAS's one thread, as Dask's nanny sets before a spawn
+    assert len(seen["restarted_parents"]) == 2
+    assert all("forkserver" in cmdline for cmdline in seen["restarted_parents"]), seen["restarted_parents"]
+    assert seen["restarted_sigint_ignored"] == [True, True]
     _same_runs(seen)
 
 
@@ -284,9 +304,11 @@ def test_without_the_server_a_local_clusters_workers_are_spawned_as_dask_does(tm
     _same_runs(seen)
 
 
-def test_the_calibrate_command_on_its_forked_local_cluster_gives_the_in_process_answer(tmp_path):
-    """``cosim calibrate`` without ``--scheduler``: its own local cluster of 2 workers forked from
-    the fork server; the answer is the in-process one, and nothing it started outlives it."""
+def test_the_calibrate_command_on_its_own_local_cluster_gives_the_in_process_answer(tmp_path):
+    """``cosim calibrate`` without ``--scheduler``: its own local cluster of 2 workers (forked
+    from the fork server, as the tests above check); the answer is the in-process one, and
+    nothing it started outlives it: the fork server is gone when the command is (killed and
+    reaped, not left to shut its interpreter down while the command's pipes wait for it)."""
     from cosim.studies import calibrate as cb
     from tests.cosim.test_calibrate import _tool, write_calibration
     from tests.cosim.test_sweep import left_in_session
@@ -298,11 +320,12 @@ def test_the_calibrate_command_on_its_forked_local_cluster_gives_the_in_process_
     here = cb.run_calibration(path, tmp_path / "here", in_process=True, progress=False)
     temp = tmp_path / "tmp"
     temp.mkdir()
-    proc = subprocess.Popen([sys.executable, "-m", "cosim", "calibrate", str(path), "--workers", "2",
-                             "--out", str(tmp_path / "there")], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True, cwd=tmp_path, start_new_session=True, env={**os.environ, "TMPDIR": str(temp)})
-    _, err = proc.communicate(timeout=600)
-    assert proc.returncode == 0, err
+    with (tmp_path / "stderr.txt").open("w") as err:  # a file: a pipe's end would wait for the server too
+        proc = subprocess.Popen([sys.executable, "-m", "cosim", "calibrate", str(path), "--workers", "2",
+                                 "--out", str(tmp_path / "there")], stdout=subprocess.DEVNULL, stderr=err,
+                                cwd=tmp_path, start_new_session=True, env={**os.environ, "TMPDIR": str(temp)})
+    assert proc.wait(timeout=600) == 0, (tmp_path / "stderr.txt").read_text()
+    assert [c for c in left_in_session(proc.pid, grace_s=0.0) if "forkserver" in c] == []
     there = json.loads((tmp_path / "there" / "calibration.json").read_text())
     assert here.ok and there["status"] == here.status and there["workers"] == 2
     assert there["parameters"] == here.parameters and there["loss"] == here.loss

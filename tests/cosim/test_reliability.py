@@ -57,11 +57,12 @@ def ignore_sigint() -> None:
 
 
 def start(args: list[str], tmp_path: Path, hold: str | None = None,
-          sigint_ignored: bool = False) -> tuple[subprocess.Popen, Path]:
+          sigint_ignored: bool = False, env: dict[str, str] | None = None) -> tuple[subprocess.Popen, Path]:
     """``python -m cosim args`` in the background, stderr into a file (returned) and stdout into
-    the same name with ``.out``; ``sigint_ignored``: started with SIGINT ignored."""
+    the same name with ``.out``; ``sigint_ignored``: started with SIGINT ignored; ``env``: added
+    to the environment."""
     err = tmp_path / f"stderr-{time.monotonic_ns()}.txt"
-    env = {**os.environ}
+    env = {**os.environ, **(env or {})}
     env.pop("COSIM_TEST_HOLD", None)
     if hold:
         env["COSIM_TEST_HOLD"] = hold
@@ -180,6 +181,24 @@ def test_a_signal_at_any_moment_leaves_whole_rows_and_says_what_happened(tmp_pat
         assert "after 5000 of 5000 steps" not in stdout + metrics["error"]
         assert f"interrupted while {stopped_while}" in stdout
     assert not list(out.glob("*.png")) or point == "figures"
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_a_signal_while_a_sweep_starts_leaves_no_folder_of_the_fork_server(tmp_path, sig):
+    """A local sweep starts the fork server its workers will come from (cosim.studies.prefork),
+    which listens on a socket in a folder of the temporary space; a signal while the modules load
+    ends the command by ``os._exit``, past multiprocessing's own clean-up: the command removes it."""
+    scratch = tmp_path / "tmp"
+    scratch.mkdir()
+    proc, err = start(["sweep", str(ROOT / "scenarios" / "sweeps" / "eps-bands.yaml"), "--workers", "2",
+                       "--out", str(tmp_path / "out")], tmp_path, hold="import", env={"TMPDIR": str(scratch)})
+    wait_until(lambda: "test hold at import" in err.read_text())
+    assert list(scratch.glob("pymp-*")), "the fork server did not start"
+    proc.send_signal(sig)
+    assert proc.wait(timeout=60) == 128 + sig
+    assert cosim_lines(err) == ["cosim: test hold at import",
+                                f"cosim: interrupted by {signal.Signals(sig).name} while starting"]
+    assert list(scratch.iterdir()) == []
 
 
 def still_running_after_sigint(proc: subprocess.Popen) -> bool:

@@ -220,21 +220,29 @@ def command(path: Path, options: list[str], out: Path, root: Path = ROOT) -> flo
     return wall
 
 
+def package_of(root: Path) -> Path:
+    """Where a command run as :func:`command` runs it imports ``cosim`` from."""
+    proc = subprocess.run([sys.executable, "-c", "import cosim; print(cosim.__file__)"], capture_output=True,
+                          text=True, env={**os.environ, "PYTHONPATH": str(root)}, cwd=root, check=True)
+    return Path(proc.stdout.strip()).resolve()
+
+
 def whole_commands(path: Path, sizes: tuple[int, ...], reps: int, tmp: Path, roots: tuple[Path, ...] = (ROOT,)
-                   ) -> dict:
+                   ) -> dict[tuple[Path, int], float]:
     """Median wall time of ``cosim sweep --workers N`` (its own local cluster) in a child process,
-    into fresh folders, for each N in ``sizes``, alternated within each repetition: ``{N: s}``;
-    with several checkouts ``roots``, each command of each in turn, ``{(root, N): s}``."""
-    times: dict = {(root, n): [] for root in roots for n in sizes}
-    if roots != (ROOT,):  # each checkout's first command builds its FMUs and kernels: not timed
-        for k, root in enumerate(roots):
+    into fresh folders, for each checkout in ``roots`` and each N in ``sizes``, alternated within
+    each repetition: ``{(root, N): s}``."""
+    times: dict[tuple[Path, int], list[float]] = {(root, n): [] for root in roots for n in sizes}
+    for k, root in enumerate(roots):
+        where = package_of(root)
+        assert where.is_relative_to(root.resolve()), f"a command in {root} would import cosim from {where}"
+        if root != ROOT:  # a checkout's first command builds its FMUs and kernels: not timed
             command(path, ["--workers", "1"], tmp / f"cmd-{k}-warm", root)
     for rep in range(reps):
         for k, root in enumerate(roots):
             for n in sizes:
                 times[root, n].append(command(path, ["--workers", str(n)], tmp / f"cmd-{k}-{n}-{rep}", root))
-    medians = {key: statistics.median(t) for key, t in times.items()}
-    return {n: medians[ROOT, n] for n in sizes} if roots == (ROOT,) else medians
+    return {key: statistics.median(t) for key, t in times.items()}
 
 
 def projection(f: dict, n_steps: int) -> list[str]:
@@ -279,8 +287,9 @@ def main() -> None:
               f"{rate:.1f} runs/s (median master loop {statistics.median(walls) * 1e3:.1f} ms)")
         machine = machine_ceiling(path, args.reps)
         warm = warm_clusters(path, (1, 2), args.reps, tmp)
-        cmd = whole_commands(path, (1, 2), args.reps, tmp)
-        floor = whole_commands(sweep_file(tmp, FLOOR_DURATION, "floor.yaml"), (1, 2), args.reps, tmp / "floor")
+        cmd = {n: s for (_, n), s in whole_commands(path, (1, 2), args.reps, tmp).items()}
+        floor = {n: s for (_, n), s in whole_commands(sweep_file(tmp, FLOOR_DURATION, "floor.yaml"), (1, 2),
+                                                     args.reps, tmp / "floor").items()}
         print(f"{'':<40}{'1 worker':>12}{'2 workers':>12}{'speed-up':>10}")
         rows = [("warm cluster, the runs", "runs_s"), ("warm cluster, the call (+plots)", "call_s")]
         for label, key in rows:

@@ -49,7 +49,7 @@ COMMANDS = ("sweep", "calibrate")
 #: (an environment variable already set is kept, as Dask does)
 PRE_SPAWN_ENVIRON = {"MALLOC_TRIM_THRESHOLD_": "65536", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
                      "OPENBLAS_NUM_THREADS": "1"}
-#: the hash seed Dask's nanny gives its workers when none is set
+#: the hash seed Dask's nanny gives its workers (unless its own configuration sets one)
 HASH_SEED = "6640"
 
 _started = False

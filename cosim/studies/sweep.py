@@ -45,7 +45,7 @@ from ..execution.files import atomic_write
 from ..execution.run import TRACE_FILES, OutputError, check_output_folder
 from ..reports import drawing
 from ..reports.plots import import_matplotlib_meanwhile
-from ..reports.sweep_figures import METRICS, SweepFigures, bases, ok_values, pareto_front  # noqa: F401 (pareto_front: the API)
+from ..reports.sweep_figures import METRICS, SweepFigures, bases, ok_values
 from .cluster import ClusterError, open_pool, run_batch, wait_closed
 from .sweep_schema import Distribution, MonteCarlo, Sweep, SweepError, load_sweep, nest
 

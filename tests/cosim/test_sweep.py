@@ -178,7 +178,9 @@ def test_run_hashes_follow_the_resolved_scenario(tmp_path):
 
 def test_the_pareto_front_keeps_the_points_nothing_beats_on_both_metrics():
     points = [(3.0, 1.0), (1.0, 3.0), (2.0, 2.0), (2.5, 2.5), (4.0, 0.5), (1.5, 3.5)]
-    assert sw.pareto_front(points) == [(1.0, 3.0), (2.0, 2.0), (3.0, 1.0), (4.0, 0.5)]
+    from cosim.reports.sweep_figures import pareto_front
+
+    assert pareto_front(points) == [(1.0, 3.0), (2.0, 2.0), (3.0, 1.0), (4.0, 0.5)]
 
 
 def test_a_run_that_raises_is_recorded_as_failed_with_its_reason(tmp_path):

@@ -9,9 +9,14 @@ Sign conventions (docs/model.md §4)
 ``0.0 ** 0 == 1`` would say otherwise: :func:`signed_power` handles ``x = 0`` explicitly). A NaN
 stays NaN, so that a broken measurement reaches the bench (which refuses it) instead of being
 silently read as 0.
+
+Powers are the portable ``pow`` of :mod:`fmu_plant.portable` (the same bits on every platform,
+and as the compiled twin computes them), not Python's ``**``, which calls the C library's.
 """
 
 from __future__ import annotations
+
+from fmu_plant import portable
 
 
 def sign(x: float) -> float:
@@ -23,12 +28,15 @@ def sign(x: float) -> float:
     return x * 0.0
 
 
+_pow = portable.pow
+
+
 def signed_power(x: float, p: float) -> float:
     """``|x|^p * sign(x)``, with ``|x|^0 * sign(x) = sign(x)`` and therefore 0 at ``x = 0``."""
     if x > 0.0:
-        return x**p
+        return _pow(x, p)
     if x < 0.0:
-        return -((-x) ** p)
+        return -_pow(-x, p)
     return x * 0.0
 
 

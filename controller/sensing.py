@@ -4,9 +4,10 @@ What the bench gives at each sample (its true ``y, v, a, p_P, p_N``) becomes wha
 
 1. optional sensor noise (Gaussian, standard deviation ``y_noise`` in m, ``p_noise`` in Pa) and
    quantisation (steps ``y_quant`` in m, ``p_quant`` in Pa: ``q*floor(x/q + 1/2)``) on the measured
-   ``y``, ``p_P``, ``p_N``; the noise comes from a NumPy ``Generator`` seeded from the scenario's
-   seed, one independent stream per sensor (so adding pressure noise does not change the position
-   noise), drawn in blocks of :data:`NOISE_BLOCK` samples for speed;
+   ``y``, ``p_P``, ``p_N``; the noise comes from the one generator of the project
+   (:class:`fmu_plant.portable.NoiseStream`, the controller FMU's too) seeded with the scenario's
+   seed: at each sample ``y``, ``p_P``, ``p_N`` draw in turn, so a run and its SSP export see the
+   same noise; drawn in blocks of :data:`NOISE_BLOCK` samples for speed;
 2. the velocity and acceleration estimates ``v_hat``, ``a_hat``:
 
    * ``mode = "ideal"``: the bench's own ``v`` and ``a``;
@@ -28,6 +29,8 @@ import math
 from typing import Any
 
 import numpy as np
+
+from fmu_plant import portable
 
 from .base import Measurement
 
@@ -66,7 +69,7 @@ def _root(L: float, r: int) -> float:
         return L
     if r == 2:
         return math.sqrt(L)
-    return L ** (1.0 / r)
+    return portable.pow(L, 1.0 / r)
 
 
 class LevantDifferentiator:
@@ -141,7 +144,8 @@ class LevantDifferentiator:
         self.powers = tuple(_power_kind(n - j, n + 1 - j) for j in range(n + 1))
         #: Ts^m/m! for m = 0 .. n_d (the Taylor terms; 0 with taylor=False; m < 2 unused)
         self.taylor_terms = tuple(
-            self.Ts**m / math.factorial(m) if self.taylor and m >= 2 else 0.0 for m in range(self.order + 1)
+            portable.ipow(self.Ts, m) / math.factorial(m) if self.taylor and m >= 2 else 0.0
+            for m in range(self.order + 1)
         )
         self.update = _unrolled_update(self).__get__(self)
         self.reset()
@@ -204,7 +208,7 @@ def _unrolled_update(d: LevantDifferentiator) -> Any:
             rhs = " + ".join([f"{s[j]}", f"Ts * v{j}", *[f"t{m} * {s[j + m]}" for m in range(2, n + 1 - j)]])
         lines.append(f"    state[{j}] = {rhs}")
     lines += [f"    state[{n}] = {s[n]} + Ts * d", f"    return {', '.join(s[n_f:])},"]
-    namespace: dict[str, Any] = {"cbrt": math.cbrt, "sqrt": math.sqrt, "pow": math.pow, "Ts": d.Ts}
+    namespace: dict[str, Any] = {"cbrt": portable.cbrt, "sqrt": math.sqrt, "pow": portable.pow, "Ts": d.Ts}
     namespace |= {f"c{j}": c for j, c in enumerate(d.coefficients)}
     namespace |= {f"p{j}": p for j, p in enumerate(d.exponents)}
     namespace |= {f"t{m}": t for m, t in enumerate(d.taylor_terms)}
@@ -250,7 +254,7 @@ class StateVariableFilter:
         self.Ts = float(Ts)
         self.half_Ts2 = 0.5 * self.Ts * self.Ts
         #: the characteristic polynomial's coefficients w_f^3, 3*w_f^2, 3*w_f
-        self.coefficients = (self.w_f**3, 3.0 * self.w_f**2, 3.0 * self.w_f)
+        self.coefficients = (portable.ipow(self.w_f, 3), 3.0 * portable.ipow(self.w_f, 2), 3.0 * self.w_f)
         self.reset()
 
     def reset(self) -> None:
@@ -369,21 +373,15 @@ class Sensing:
 
     def reset(self) -> None:
         """Restart the noise streams from the seed and the differentiator from its next sample."""
-        self._generators = [np.random.default_rng(ss) for ss in np.random.SeedSequence(self.seed).spawn(3)]
+        self._stream = portable.NoiseStream(self.seed)
         self._i = NOISE_BLOCK  # the first corrupt() draws the first block
         if self.differentiator is not None:
             self.differentiator.reset()
 
     def _draw_blocks(self) -> None:
         """The next :data:`NOISE_BLOCK` noise samples of each sensor, already scaled by its std."""
-        g_y, g_pP, g_pN = self._generators
-        zeros = [0.0] * NOISE_BLOCK
-        self._y_block = (self.y_noise * g_y.standard_normal(NOISE_BLOCK)).tolist() if self.y_noise else zeros
-        if self.p_noise:
-            self._pP_block = (self.p_noise * g_pP.standard_normal(NOISE_BLOCK)).tolist()
-            self._pN_block = (self.p_noise * g_pN.standard_normal(NOISE_BLOCK)).tolist()
-        else:
-            self._pP_block = self._pN_block = zeros
+        block = self._stream.draw(NOISE_BLOCK, self.y_noise, self.p_noise)
+        self._y_block, self._pP_block, self._pN_block = (block[:, i].tolist() for i in range(3))
         self._i = 0
 
     def next_noise(self, n: int) -> np.ndarray:

@@ -137,7 +137,7 @@ def source_files(model_id: str) -> list[Path]:
         python += [*sorted((CHECKOUT / "controller").glob("*.py")), CHECKOUT / "cosim" / "__init__.py",
                    *(CHECKOUT / "cosim" / "execution" / n for n in ("__init__.py", "reference.py"))]
     else:
-        c_files = [codegen.WRAPPER_SOURCE, codegen.WRAPPER_CORE]
+        c_files = [codegen.WRAPPER_SOURCE, codegen.WRAPPER_CORE, codegen.PORTABLE_MATH]
     return [*python, *c_files, *(FMI_HEADER_DIR / n for n in FMI_HEADERS)]
 
 
@@ -266,7 +266,7 @@ def _build_in(model_id: str, cc: str, work: Path, fmu: Path) -> None:
         return
     model = MODELS[model_id]()
     codegen.generate(model, sources, provenance(model_id))
-    for wrapper in (codegen.WRAPPER_SOURCE, codegen.WRAPPER_CORE):
+    for wrapper in (codegen.WRAPPER_SOURCE, codegen.WRAPPER_CORE, codegen.PORTABLE_MATH):
         shutil.copy(wrapper, sources / wrapper.name)
     for name in FMI_HEADERS:
         shutil.copy(FMI_HEADER_DIR / name, sources / name)
@@ -307,12 +307,20 @@ def build_all(out_dir: str | Path | None = None, force: bool = False) -> dict[st
 NATIVE_FLAGS = (*WRAPPER_FLAGS, "-O2", "-fPIC", "-ffp-contract=off", "-shared")
 
 
+#: The headers a small library may include (``-I`` this folder): the portable functions and the
+#: sensor noise (:mod:`fmu_plant.portable`), shared with the FMUs.
+NATIVE_INCLUDE = PACKAGE_DIR / "c"
+
+
 def native_library(source: Path, what: str) -> Path:
     """Compile the C file ``source`` into a shared library (once, cached by the hash of the source,
-    the flags and the compiler, under ``native/`` of :func:`build_root`, safe for concurrent
-    processes) and return its path. Raises :class:`BuildError` with a one-line message."""
+    of the headers of :data:`NATIVE_INCLUDE`, the flags and the compiler, under ``native/`` of
+    :func:`build_root`, safe for concurrent processes) and return its path. Raises
+    :class:`BuildError` with a one-line message."""
     cc = find_compiler()
-    digest = hashlib.sha256(source.read_bytes() + " ".join(NATIVE_FLAGS).encode() + compiler_version(cc).encode())
+    headers = b"".join(h.name.encode() + b"\0" + h.read_bytes() for h in sorted(NATIVE_INCLUDE.glob("*.h")))
+    digest = hashlib.sha256(source.read_bytes() + headers + " ".join(NATIVE_FLAGS).encode()
+                            + compiler_version(cc).encode())
     folder = build_root() / "native" / f"{source.stem}-{digest.hexdigest()[:16]}"
     target = folder / f"lib{source.stem}.so"
     folder.mkdir(parents=True, exist_ok=True)
@@ -321,6 +329,6 @@ def native_library(source: Path, what: str) -> Path:
         if not target.exists():
             log.info("compiling %s into %s (once: it is cached)", what, folder)
             tmp = folder / f".lib{source.stem}.{os.getpid()}.so"
-            _run([*cc.split(), *NATIVE_FLAGS, "-o", str(tmp), str(source), "-lm"], what)
+            _run([*cc.split(), *NATIVE_FLAGS, "-I", str(NATIVE_INCLUDE), "-o", str(tmp), str(source), "-lm"], what)
             os.replace(tmp, target)
     return target

@@ -44,6 +44,8 @@ FUNCTIONS = ("rk4_substep", "outputs", "initial", "h_lim", "limits", "rhs", "dir
 WRAPPER_SOURCE = Path(__file__).parent / "c" / "fmi2_cs_wrapper.c"
 #: What the CasADi and the sampled wrapper share (included by both, shipped in ``sources/``).
 WRAPPER_CORE = Path(__file__).parent / "c" / "fmi2_wrapper_core.h"
+#: The portable elementary functions the generated equations call (docs/model.md §5.1), shipped in ``sources/``.
+PORTABLE_MATH = Path(__file__).parent / "c" / "portable_math.h"
 LOG_CATEGORIES = {
     "logStatusWarning": "warnings: the state left the paper's operating domain (once per variable and side)",
     "logStatusError": "errors: refused calls and values, the state left the model's validity, wrong state",
@@ -198,6 +200,34 @@ INLINE_MIN_MAX = {
 }
 
 
+#: The C library's functions that CasADi's generated C may call whose last bit a platform may
+#: choose: each is replaced by its portable twin of ``portable_math.h`` (:func:`portable_calls`).
+PORTABLE_CALLS = {"exp": "pm_exp", "log": "pm_log", "tanh": "pm_tanh", "sin": "pm_sin", "cos": "pm_cos",
+                  "cbrt": "pm_cbrt", "expm1": "pm_expm1"}
+#: Functions of the C library that are exact on every IEEE 754 platform, so may stay.
+EXACT_CALLS = ("sqrt", "fabs", "floor", "ceil", "fmin", "fmax", "copysign", "ldexp", "frexp")
+_CALL = re.compile(r"(?<![\w.])([a-z][a-z0-9]*)\(")
+_C_LIBRARY_MATH = ("exp", "exp2", "expm1", "log", "log2", "log10", "log1p", "pow", "tanh", "sinh", "cosh",
+                   "asinh", "acosh", "atanh", "sin", "cos", "tan", "asin", "acos", "atan", "atan2", "cbrt",
+                   "erf", "erfc", "hypot", "tgamma", "lgamma")
+
+
+def portable_calls(c_text: str) -> str:
+    """``c_text`` calling ``portable_math.h`` instead of the C library's transcendental functions.
+
+    The bench's closed loop is chaotic, so one last bit that a CPU's libm variant gives otherwise
+    becomes another trajectory (docs/model.md §5.1). Raises ``ValueError`` if a C library function
+    with no portable twin is left (``pow``, ``atan2``, ...: give it one first)."""
+    c_text = _CALL.sub(lambda m: f"{PORTABLE_CALLS[m.group(1)]}(" if m.group(1) in PORTABLE_CALLS else m.group(0),
+                       c_text)
+    left = sorted({m.group(1) for m in _CALL.finditer(c_text)} & set(_C_LIBRARY_MATH))
+    if left:
+        raise ValueError(f"the generated C calls {', '.join(left)} of the C library, which has no portable twin "
+                         f"in {PORTABLE_MATH.name}: its last bit would depend on the platform")
+    include = f'#include "{PORTABLE_MATH.name}"\n'
+    return c_text if include in c_text else c_text.replace("#include <math.h>\n", f"#include <math.h>\n\n{include}", 1)
+
+
 def inline_min_max(c_text: str) -> str:
     """``c_text`` with CasADi's ``casadi_fmax``/``casadi_fmin`` inlined (:data:`INLINE_MIN_MAX`)."""
     for call, inline in INLINE_MIN_MAX.items():
@@ -238,7 +268,7 @@ def mark_unused_parameters(c_text: str) -> str:
 
 def generate_equations(model: ModelDefinition, out_dir: Path) -> tuple[Path, Path]:
     """Write ``<id>_equations.c`` and ``.h`` with CasADi's code generator (min/max inlined, unused
-    parameters marked)."""
+    parameters marked, the portable functions called: :func:`portable_calls`)."""
     base = f"{model.name}_equations"
     cg = ca.CodeGenerator(f"{base}.c", {"with_header": True})
     for name in FUNCTIONS:
@@ -247,7 +277,7 @@ def generate_equations(model: ModelDefinition, out_dir: Path) -> tuple[Path, Pat
             cg.add(prefixed_function(model, name, values))
     cg.generate(str(out_dir) + "/")
     eq_c = out_dir / f"{base}.c"
-    eq_c.write_text(mark_unused_parameters(inline_min_max(eq_c.read_text())))
+    eq_c.write_text(portable_calls(mark_unused_parameters(inline_min_max(eq_c.read_text()))))
     return eq_c, out_dir / f"{base}.h"
 
 

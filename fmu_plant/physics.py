@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from fractions import Fraction
 from functools import lru_cache
 from typing import Any
 
@@ -210,7 +211,8 @@ def _scalar(x: Any) -> Any:
 # --------------------------------------------------------------------------------------------
 
 #: Value of the subsonic branch at the laminar ratio, so that the laminar branch joins it.
-_F_LAM = math.sqrt(1.0 - ((B_LAM - B_CR) / (1.0 - B_CR)) ** 2)
+_R_LAM = (B_LAM - B_CR) / (1.0 - B_CR)
+_F_LAM = math.sqrt(1.0 - _R_LAM * _R_LAM)  # a product, not ** 2: Python's float power calls the C library
 
 
 def flow_function(x: Any) -> Any:
@@ -274,22 +276,50 @@ class PolynomialFit:
     max_error_out_rel: float
 
 
+def exact_least_squares(x: np.ndarray, y: np.ndarray, order: int) -> tuple[float, ...]:
+    """The least-squares polynomial of degree ``order`` through ``(x, y)``, computed exactly.
+
+    The normal equations are formed and solved in rational arithmetic from the exact values of the
+    doubles ``x`` and ``y``, and each coefficient is then rounded to the nearest double: the result
+    is the true least-squares solution, rounded once, and the same bits on every machine. A LAPACK
+    solve (``numpy.linalg.lstsq``) is not: OpenBLAS picks its kernels by CPU, and on this
+    ill-conditioned Vandermonde system the coefficients differ from one CPU to another around their
+    13th digit (docs/model.md §5.1), enough to send the chaotic nominal runs elsewhere.
+    """
+    xs = [Fraction(float(v)) for v in x]
+    ys = [Fraction(float(v)) for v in y]
+    n = order + 1
+    powers = [[Fraction(1)] * len(xs)]
+    for _ in range(2 * order):
+        powers.append([p * xi for p, xi in zip(powers[-1], xs)])
+    moments = [sum(row) for row in powers]
+    A = [[moments[i + j] for j in range(n)] + [sum(p * yi for p, yi in zip(powers[i], ys))] for i in range(n)]
+    for col in range(n):  # Gauss-Jordan elimination; exact, so any nonzero pivot will do
+        pivot = next(r for r in range(col, n) if A[r][col] != 0)
+        A[col], A[pivot] = A[pivot], A[col]
+        for r in range(n):
+            if r != col and A[r][col] != 0:
+                f = A[r][col] / A[col][col]
+                A[r] = [a - f * b for a, b in zip(A[r], A[col])]
+    return tuple(float(A[i][n] / A[i][i]) for i in range(n))
+
+
 @lru_cache(maxsize=1)
 def polynomial_fit() -> PolynomialFit:
-    """Compute the fit of docs/model.md §2.1: 601 uniform points of [1, 7] bar, least squares, order 5."""
+    """Compute the fit of docs/model.md §2.1: 601 uniform points of [1, 7] bar, least squares, order 5
+    (:func:`exact_least_squares`)."""
     p_bar = np.linspace(*POLY_RANGE_BAR, POLY_GRID_POINTS)
     p = p_bar * PA_PER_BAR
     q_in = np.asarray(qhat(P_S, p), dtype=float)
     q_out = np.asarray(qhat(p, P_ATM), dtype=float)
-    vander = np.vander(p_bar, POLY_ORDER + 1, increasing=True)
-    c_in = np.linalg.lstsq(vander, q_in, rcond=None)[0]
-    c_out = np.linalg.lstsq(vander, q_out, rcond=None)[0]
+    c_in = exact_least_squares(p_bar, q_in, POLY_ORDER)
+    c_out = exact_least_squares(p_bar, q_out, POLY_ORDER)
     scale = max(q_in.max(), q_out.max())
-    err_in = float(np.max(np.abs(vander @ c_in - q_in)) / scale)
-    err_out = float(np.max(np.abs(vander @ c_out - q_out)) / scale)
+    err_in = float(np.max(np.abs(horner(c_in, p_bar) - q_in)) / scale)
+    err_out = float(np.max(np.abs(horner(c_out, p_bar) - q_out)) / scale)
     return PolynomialFit(
-        q_in=tuple(float(c) for c in c_in),
-        q_out=tuple(float(c) for c in c_out),
+        q_in=c_in,
+        q_out=c_out,
         max_error_rel=max(err_in, err_out),
         max_error_in_rel=err_in,
         max_error_out_rel=err_out,

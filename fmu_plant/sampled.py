@@ -38,6 +38,9 @@ from .model import Variable, VariableTable
 PACKAGE_DIR = Path(__file__).parent
 WRAPPER_SOURCE = PACKAGE_DIR / "c" / "fmi2_sampled_wrapper.c"
 CONTROLLER_TWIN = PACKAGE_DIR.parent / "controller" / "c" / "sliding_mode.c"
+#: The portable functions and the sensor noise (fmu_plant.portable, docs/model.md §5.1), shipped in sources/.
+PORTABLE_MATH = codegen.PORTABLE_MATH
+SENSOR_NOISE = PACKAGE_DIR / "c" / "sensor_noise.h"
 
 LAW_TYPES = {0: "twisting", 1: "linear", 2: "switching", 3: "continuous"}
 SENSING_TYPES = {0: "ideal", 1: "differentiator", 2: "linear"}
@@ -137,7 +140,7 @@ def paper_reference() -> SampledModel:
                     "(docs/model.md §5)",
         variables=variables,
         dependencies={**{n: () for n in ref}, "F_ref": load},
-        sources=(PACKAGE_DIR / "c" / "paper_reference.c",),
+        sources=(PACKAGE_DIR / "c" / "paper_reference.c", PORTABLE_MATH),
         config_lines=(f"#define PI {codegen._c_double(math.pi)} /* numpy's pi */", f"#define N_SEGMENTS {len(rows)}",
                       "/* start, end (s), amplitude (m), frequency (Hz), phase (rad), offset (m) */",
                       "static const double SEGMENTS[N_SEGMENTS][6] = {", *rows, "};"),
@@ -243,7 +246,7 @@ def sliding_mode_controller() -> SampledModel:
                     "(docs/model.md §4)",
         variables=variables,
         dependencies=dependencies,
-        sources=(PACKAGE_DIR / "c" / "sliding_mode_fmu.c", CONTROLLER_TWIN),
+        sources=(PACKAGE_DIR / "c" / "sliding_mode_fmu.c", CONTROLLER_TWIN, PORTABLE_MATH, SENSOR_NOISE),
         config_lines=(
             "/* Levant's coefficients lambda_0 .. lambda_5 (controller.sensing.LEVANT_LAMBDAS). */",
             "static const double LEVANT_LAMBDAS[6] = {"

@@ -6,7 +6,8 @@
 * its parameter tables, polynomial coefficients and the paper's Table I agree with the code;
 * no file cites the project's former brief by name (that document is not in the repository);
 * every relative link of README.md and docs/*.md reaches a file and, with an anchor, a heading of
-  it; every ``cosim COMMAND --option`` they show is one the command line has.
+  it; every ``cosim COMMAND --option`` they show is one the command line has;
+* they give no commit hash, load figure, time of day or date as where a figure came from.
 """
 
 from __future__ import annotations
@@ -81,7 +82,7 @@ def _cited(text: str) -> list[tuple[int, str]]:
 
 
 def test_sections_are_numbered_as_cited():
-    assert _sections() == ["1", "2", "2.1", "2.2", "3", "4", "5", "6", "7", "8", "9"]
+    assert _sections() == ["1", "2", "2.1", "2.2", "3", "4", "5", "5.1", "6", "7", "8", "9"]
 
 
 def test_citation_pattern_reads_lists_and_stops_at_words():
@@ -304,3 +305,54 @@ def test_every_cosim_command_and_option_shown_exists():
                         if o not in known]
     assert checked > 20, "the search for commands found almost none: is the pattern broken?"
     assert not bad, "commands the documents show that the command line does not have:\n" + "\n".join(bad)
+
+
+# ----------------------------------------------------------------------------------------------
+# Claims that hold elsewhere: no provenance that only one machine, one minute or one commit had
+# ----------------------------------------------------------------------------------------------
+
+#: "commit 70ec50e", "commits ea6a8f0": the word and a hash (hex, 7 to 40 digits).
+COMMIT_WORD = re.compile(r"\bcommits?\s+[0-9a-f]{7,40}\b", re.I)
+#: A bare or parenthesised abbreviated hash, "(f710896, in a worktree)": 7 to 40 lower-case hex
+#: digits with at least one digit and one letter, standing alone. Not part of a longer word or
+#: number, so a hex float (0x1.62e42ffp-1), a GUID's groups, a sha256 file name (64 digits), a
+#: number in e-notation (1e10000) or a word of the letters a-f only (``defaced``) is not one.
+HASH = re.compile(r"(?<![\w.:/+#-])(?!\d+e\d+(?![\w-]))(?=[0-9a-f]*\d)(?=[0-9a-f]*[a-f])[0-9a-f]{7,40}(?![\w-])")
+#: "load average 7 to 12", "load 1.1", "under load (average 5 to 14": a load figure.
+LOAD = re.compile(r"\bload\s+average\b|\bload\s*\(?\s*(?:average\s+)?\d", re.I)
+#: A time of day: "22:14 UTC", "17:25-17:45", "15:52 to 17:20", "at 22:03".
+CLOCK = re.compile(r"\b\d{1,2}:\d\d(?::\d\d)?\s*UTC\b|\b\d{1,2}:\d\d\s*(?:-|to)\s*\d{1,2}:\d\d\b|\bat\s+\d{1,2}:\d\d\b")
+#: A date given as when something was measured: "2026-12-16".
+DATE = re.compile(r"\b(?:19|20)\d\d-[01]\d-[0-3]\d\b")
+PROVENANCE = {"a commit": COMMIT_WORD, "a commit hash": HASH, "a load figure": LOAD, "a time of day": CLOCK,
+              "a date": DATE}
+
+
+def _provenance(text: str) -> list[tuple[int, str, str]]:
+    """``(line, what, match)`` for every commit hash, load figure, time of day or date in ``text``."""
+    found = set()
+    for what, pattern in PROVENANCE.items():
+        for m in pattern.finditer(text):
+            found.add((text.count("\n", 0, m.start()) + 1, what, m.group(0)))
+    return sorted(found)
+
+
+def test_docs_state_no_commit_hashes_load_averages_or_clock_times():
+    """A claim in the README or docs/*.md must hold on another machine and checkout: it names the
+    command that measures it and the kind of machine, never a commit, the load of the minute or the
+    time of day it was measured at (issue 23)."""
+    flagged = ("commit 70ec50e; (f710896, in a worktree); before (040a9df) | after; load 1.1; "
+               "load average 7 to 12; under load (average 5 to 14; 22:14 UTC; 2026-12-16 17:25-17:45; "
+               "(15:52 to 17:20 UTC); at 22:03 (load")
+    assert {what for _, what, _ in _provenance(flagged)} == set(PROVENANCE), "is a pattern broken?"
+    assert len([m for _, what, m in _provenance(flagged) if what == "a commit hash"]) == 3
+    spared = ("0x1.62e42ffp-1, 123e4567-e89b-12d3-a456-426614174000, sha256:" + "ab12" * 16 + ", "
+              "defaced, 1e10000, 800 000 steps, 10.0.0.5:8786, ISO 6358-1:2013, walltime=\"02:00:00\", "
+              "load_pid, the machine loaded by other jobs, the VM's load rising, `<hash>` folders")
+    assert _provenance(spared) == [], _provenance(spared)
+    bad = []
+    for doc in DOCUMENTS:
+        for line, what, match in _provenance(doc.read_text(encoding="utf-8")):
+            bad.append(f"{doc.relative_to(ROOT)}:{line}: {what}: {match!r}")
+    assert not bad, ("the documents give provenance that holds only on one machine, minute or commit (say what "
+                     "was measured, by which command, on which kind of machine):\n" + "\n".join(bad))

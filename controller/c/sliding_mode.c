@@ -3,8 +3,9 @@
  *
  * Every operation is the Python one, in the same order, on IEEE doubles (built with
  * -ffp-contract=off and without -ffast-math, so no operation is fused or reordered), and the
- * functions are the C library's cbrt, sqrt, pow and floor that Python's math module and float
- * power call: the twin's outputs are bit-identical to the Python controller's
+ * functions are the portable cbrt and pow of portable_math.h, which the Python controller calls
+ * too (fmu_plant.portable), beside sqrt and floor (exact everywhere): the twin's outputs are the
+ * same bits on every platform and bit-identical to the Python controller's
  * (tests/controller/test_controller_native.py checks it for every law and sensing chain).
  * Every constant (gains, bands, the nominal model's coefficients, the differentiator's
  * coefficients, the noise samples) is computed in Python and copied into smc_state, so no number
@@ -15,6 +16,8 @@
  */
 #include <math.h>
 #include <stddef.h>
+
+#include "portable_math.h"
 
 enum { TWISTING = 0, LINEAR = 1, SWITCHING = 2, CONTINUOUS = 3 };
 enum { IDEAL = 0, DIFFERENTIATOR = 1, LINEAR_FILTER = 2 };
@@ -62,8 +65,8 @@ static double sign(double x) {
 }
 
 static double signed_power(double x, double p) {
-    if (x > 0.0) return pow(x, p);
-    if (x < 0.0) return -pow(-x, p);
+    if (x > 0.0) return pm_pow(x, p);
+    if (x < 0.0) return -pm_pow(-x, p);
     return x * 0.0;
 }
 
@@ -118,13 +121,13 @@ static void differentiate(smc_state *c, double y, double *v_hat, double *a_hat) 
         cj = c->coefficient[j];
         switch (c->power[j]) {
         case POWER_CBRT2:
-            mu = e > 0.0 ? cj * cbrt(e * e) : -cj * cbrt(e * e);
+            mu = e > 0.0 ? cj * pm_cbrt(e * e) : -cj * pm_cbrt(e * e);
             break;
         case POWER_SQRT:
             mu = e > 0.0 ? cj * sqrt(e) : -cj * sqrt(-e);
             break;
         default:
-            mu = e > 0.0 ? cj * pow(e, c->exponent[j]) : -cj * pow(-e, c->exponent[j]);
+            mu = e > 0.0 ? cj * pm_pow(e, c->exponent[j]) : -cj * pm_pow(-e, c->exponent[j]);
         }
         v[j] = s[j + 1] - mu;
         e = s[j + 1] - v[j];

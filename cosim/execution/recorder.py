@@ -228,7 +228,7 @@ class MetricSums:
         self.mean_u += delta * n_b / total
         self.m2_u += m2_b + delta * delta * n_a * n_b / total
         self.n = total
-        self.sum_u2 += float(np.dot(u, u))
+        self.sum_u2 += float(np.sum(u * u))  # not np.dot: BLAS kernels sum in CPU-chosen orders
         abs_e = np.abs(e)
         self.sum_abs_e += float(np.sum(abs_e))
         self.max_abs_e = max(self.max_abs_e, float(np.max(abs_e)))

@@ -10,7 +10,9 @@ Its velocity jumps at 20 s and 40 s: that is the paper's reference, kept as it i
 reference is ``F_ref = 500 sin(0.34 pi t)`` N. Frequencies are given in Hz here
 (0.15 pi rad/s = 0.075 Hz, 0.34 pi rad/s = 0.17 Hz).
 
-References are evaluated for a whole run at once on the sample times ``t_k = k*h``.
+References are evaluated for a whole run at once on the sample times ``t_k = k*h``, with the
+portable sine of :mod:`fmu_plant.portable` (NumPy's vector sine differs between CPUs in the last
+bit), by the operations of ``PaperReference.fmu`` in their order: the same bits.
 """
 
 from __future__ import annotations
@@ -19,6 +21,8 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
+
+from fmu_plant import portable
 
 
 @dataclass(frozen=True)
@@ -39,7 +43,7 @@ class SineSegment:
         out = []
         for n in range(order + 1):
             # d^n/dt^n sin(arg) = w^n sin(arg + n pi/2)
-            value = self.amplitude * w**n * np.sin(arg + n * np.pi / 2.0)
+            value = self.amplitude * portable.ipow(w, n) * portable.sin(arg + n * np.pi / 2.0)
             if n == 0:
                 value = value + self.offset
             out.append(value)

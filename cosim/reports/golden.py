@@ -63,9 +63,14 @@ TOLERANCES: dict[str, Band] = {
     "a_hat": Band(0.05, 25),
 }
 
-#: Metrics compared, with their relative tolerance. Runs on one machine are bit-identical, so any
-#: difference is a change of behaviour; 1e-6 leaves room only for a different libm's last bits.
-METRIC_RTOL = {"energy": 1e-6, "mean_abs_error": 1e-6, "std_u": 1e-6, "mean_alpha": 1e-6, "steps": 0.0}
+#: Metrics compared, with their relative tolerance (docs/model.md §5.1). A run gives the golden's
+#: bits on every machine (the portable functions; tests/portability proves it under a perturbed
+#: libm), so the tolerance only has to absorb what one last bit of the start state does: at most
+#: 3e-13 on the six goldens that forget it (tools/golden_spread.py), 3000 times below 1e-9, while
+#: the mistakes of test_golden.py move the energy by 6 % and more. The two chaotic nominal
+#: goldens (twisting, continuous) turn one bit into 3e-4: no tolerance tells that from a change of
+#: behaviour there, so they hold only because the bits are the same everywhere.
+METRIC_RTOL = {"energy": 1e-9, "mean_abs_error": 1e-9, "std_u": 1e-9, "mean_alpha": 1e-9, "steps": 0.0}
 
 
 def golden_scenarios() -> list[Path]:

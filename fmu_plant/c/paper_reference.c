@@ -1,7 +1,8 @@
 /* The model of PaperReference.fmu (fmu_plant.sampled): the paper's position reference with its
  * exact derivatives and the load reference, at time t, with the operations of
  * cosim.execution.reference.SineSegment.derivatives in the same order (so the same bits as the
- * master's references at the same t). Included by fmi2_sampled_wrapper.c. */
+ * master's references at the same t: both call portable_math.h). Included by fmi2_sampled_wrapper.c. */
+#include "portable_math.h"
 
 typedef struct {
     int unused; /* the references have no state */
@@ -17,7 +18,7 @@ static int model_start(ModelData *d, const double *p) {
 static double sine_derivative(double A, double f, double phase, double offset, double t, int n) {
     double w = 2.0 * PI * f;
     double arg = w * t + phase;
-    double value = A * pow(w, (double)n) * sin(arg + (double)n * PI / 2.0);
+    double value = A * pm_ipow(w, n) * pm_sin(arg + (double)n * PI / 2.0);
     return n == 0 ? value + offset : value;
 }
 

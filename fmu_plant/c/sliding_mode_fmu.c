@@ -3,76 +3,29 @@
  * parameters by the operations of controller.sliding and controller.nominal, in the same order,
  * and the sensor noise drawn here. Included by fmi2_sampled_wrapper.c.
  *
- * Noise: xoshiro256** 1.0 (Blackman and Vigna, public domain reference algorithm) whose four
- * words are four outputs of splitmix64 started at `seed`; a uniform double in [0, 1) is the top
- * 53 bits times 2^-53; normal samples come from Marsaglia's polar method (pairs, the second kept
- * for the next draw). At each sample: y, p_P, p_N in that order, each times its standard
- * deviation; the noise of a sample is drawn before the sample is evaluated, so recomputing the
- * outputs for new inputs at the same sample uses the same noise. */
+ * The sensor noise is sensor_noise.h's generator (the one the native run draws from, through
+ * fmu_plant.portable): the noise of a sample is drawn before the sample is evaluated, so
+ * recomputing the outputs for new inputs at the same sample uses the same noise. */
 #include <stdint.h>
 
+#include "sensor_noise.h"
 #include "sliding_mode.c"
 
 typedef struct {
     smc_state c;
-    uint64_t rng[4];
-    double spare;
-    int32_t has_spare;
+    noise_stream rng;
     double noise[3]; /* this sample's noise of y, p_P, p_N */
     double y_noise, p_noise;
 } ModelData;
 
-static uint64_t splitmix64(uint64_t *x) {
-    uint64_t z = (*x += 0x9e3779b97f4a7c15u);
-    z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9u;
-    z = (z ^ (z >> 27)) * 0x94d049bb133111ebu;
-    return z ^ (z >> 31);
-}
-
-static uint64_t rotl(uint64_t x, int k) { return (x << k) | (x >> (64 - k)); }
-
-static uint64_t xoshiro256ss(uint64_t *s) {
-    uint64_t result = rotl(s[1] * 5, 7) * 9, t = s[1] << 17;
-    s[2] ^= s[0];
-    s[3] ^= s[1];
-    s[1] ^= s[2];
-    s[0] ^= s[3];
-    s[2] ^= t;
-    s[3] = rotl(s[3], 45);
-    return result;
-}
-
-static double uniform(ModelData *d) { return (double)(xoshiro256ss(d->rng) >> 11) * 0x1.0p-53; }
-
-static double normal(ModelData *d) {
-    double x, y, r;
-    if (d->has_spare) {
-        d->has_spare = 0;
-        return d->spare;
-    }
-    do {
-        x = 2.0 * uniform(d) - 1.0;
-        y = 2.0 * uniform(d) - 1.0;
-        r = x * x + y * y;
-    } while (r >= 1.0 || r == 0.0);
-    r = sqrt(-2.0 * log(r) / r);
-    d->spare = y * r;
-    d->has_spare = 1;
-    return x * r;
-}
-
 static void draw_noise(ModelData *d) {
-    if (!d->c.corrupts) return;
-    d->noise[0] = d->y_noise * normal(d);
-    d->noise[1] = d->p_noise * normal(d);
-    d->noise[2] = d->p_noise * normal(d);
+    if (d->c.corrupts) noise_sample(&d->rng, d->y_noise, d->p_noise, d->noise);
 }
 
 static int model_start(ModelData *d, const double *p) {
     smc_state *c = &d->c;
     double M = p[P_nominal_M], S = p[P_nominal_S], T = p[P_nominal_T], b_v = p[P_nominal_b_v], lam = p[P_lam];
     double g, temp, phi_c, psi_c, Ts = p[P_Ts], L = p[P_L];
-    uint64_t x = (uint64_t)p[P_seed];
     int i;
     memset(d, 0, sizeof(*d));
     c->policy = (int)p[P_type];
@@ -112,19 +65,19 @@ static int model_start(ModelData *d, const double *p) {
         c->n_filter = (int)p[P_filter];
         for (j = 0; j <= n; j++) {
             int r = n + 1 - j, e = n - j;
-            c->coefficient[j] = LEVANT_LAMBDAS[e] * (r == 1 ? L : r == 2 ? sqrt(L) : pow(L, 1.0 / r));
+            c->coefficient[j] = LEVANT_LAMBDAS[e] * (r == 1 ? L : r == 2 ? sqrt(L) : pm_pow(L, 1.0 / r));
             c->exponent[j] = (double)e / (double)r;
             c->power[j] = e == 0 ? POWER_SIGN : (e == 1 && r == 2) ? POWER_SQRT : (e == 2 && r == 3) ? POWER_CBRT2 : POWER_POW;
         }
         for (m = 0; m <= order; m++) {
             if (m > 0) factorial *= m;
-            c->taylor[m] = p[P_taylor] != 0.0 && m >= 2 ? pow(Ts, (double)m) / factorial : 0.0;
+            c->taylor[m] = p[P_taylor] != 0.0 && m >= 2 ? pm_ipow(Ts, m) / factorial : 0.0;
         }
         c->Ts = Ts;
     } else if (c->mode == LINEAR_FILTER) { /* controller.sensing.StateVariableFilter */
         double w_f = p[P_w_f];
-        c->svf[0] = pow(w_f, 3.0);
-        c->svf[1] = 3.0 * pow(w_f, 2.0);
+        c->svf[0] = pm_ipow(w_f, 3);
+        c->svf[1] = 3.0 * pm_ipow(w_f, 2);
         c->svf[2] = 3.0 * w_f;
         c->Ts = Ts;
         c->half_Ts2 = 0.5 * Ts * Ts;
@@ -138,7 +91,7 @@ static int model_start(ModelData *d, const double *p) {
     if (!(M > 0.0 && T > 0.0 && Ts > 0.0 && L > 0.0 && p[P_w_f] > 0.0 && c->u_max > 0.0 && lam > 0.0) || d->y_noise < 0.0 ||
         d->p_noise < 0.0 || c->y_quant < 0.0 || c->p_quant < 0.0)
         return 1;
-    for (i = 0; i < 4; i++) d->rng[i] = splitmix64(&x);
+    noise_seed(&d->rng, (uint64_t)p[P_seed]);
     draw_noise(d);
     return 0;
 }

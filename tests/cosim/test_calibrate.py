@@ -24,7 +24,11 @@ SWITCHING = ROOT / "scenarios" / "paper" / "switching.yaml"
 PARAMETERS = {"bench.F_c": [0.0, 150.0], "bench.tau_valve": [1.0e-4, 5.0e-3], "bench.u_db": [0.0, 0.5],
               "bench.phi_scale": [0.85, 1.15]}
 #: cma's budget to recover the four (with its default seed; docs/calibration.md, "The optimisers")
-CMA_BUDGET = 250
+#: CMA-ES's evaluations in test_cma_recovers_the_bench. Its largest error (phi_scale, the parameter
+#: the trace shows least), measured over the recording's noise seed 2026..2028 and CMA's seed 1, 2:
+#: 0.3 % to 8.3 % of the range at 250 evaluations (two of six over the 5 % bound), 0.7 % to 1.6 % at
+#: 500 (the four worst of those six): 500 gives the bound a 3x margin.
+CMA_BUDGET = 500
 
 
 def _tool():
@@ -221,7 +225,7 @@ def test_least_squares_recovers_the_bench_and_a_rerun_resumes(synthetic, tmp_pat
 
 
 @pytest.mark.fmu
-@pytest.mark.slow  # 250 runs of the 3 s recording: about a minute
+@pytest.mark.slow  # 500 runs of the 3 s recording: about a minute on 2 cores
 def test_cma_recovers_the_bench(synthetic, tmp_path):
     path = write_synthetic(synthetic, method="cma", evaluations=CMA_BUDGET)
     assert cli.main(["calibrate", str(path), "--out", str(tmp_path / "out"), "--in-process"]) == 0

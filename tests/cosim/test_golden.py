@@ -45,6 +45,33 @@ def test_the_comparison_catches_a_change_of_behaviour():
     assert any(p.startswith("metric energy") for p in problems)
 
 
+#: Changes a user could make by mistake in the paper's switching scenario, each of which the
+#: golden comparison must report (docs/model.md §5.1).
+MISTAKES = {
+    "k1 5 % off": {"controller": {"k1": 3000.0 * 1.05}},
+    "eps_s halved": {"controller": {"eps_s": 0.005}},
+    "valve lag doubled": {"bench": {"tau_valve": 2 * 0.0005722}},
+    "one step of delay": {"controller": {"delay_samples": 1}},
+}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("change", MISTAKES.values(), ids=MISTAKES.keys())
+def test_the_comparison_catches_a_users_mistake(change):
+    path = next(p for p in SCENARIOS if p.stem == "switching")
+    data = golden.golden_variant(path).resolved()
+    for section, values in change.items():
+        assert set(values) <= set(data[section]), "the mistake must change a key the scenario has"
+        data[section] = {**data[section], **values}
+    result = run_scenario(sc.from_data(data), None)
+    assert result.ok, result.error
+    problems = golden.compare(result.trace, result.metrics, golden.GOLDEN_DIR / data["name"])
+    # the metrics move far outside their tolerance, not just across it
+    ref = __import__("json").loads((golden.GOLDEN_DIR / data["name"] / "metrics.json").read_text())
+    departure = abs(result.metrics["energy"] / ref["energy"] - 1.0)
+    assert any(p.startswith("metric energy") for p in problems) and departure > 100 * golden.METRIC_RTOL["energy"]
+
+
 def test_two_runs_on_one_machine_are_bit_identical():
     data = sc.load(sc.DEFAULT_SCENARIO).resolved()
     s = sc.from_data({**data, "duration": 3.0, "output": {"plots": False, "trace": False}})

@@ -110,5 +110,5 @@ def test_golden_comparison_checks_phases_only_once_the_golden_has_them(tmp_path)
     assert golden.compare(ref, with_phases, tmp_path / "after") == []
     changed = {**with_phases, "by_phase": {**phases, "motion": {**phases["motion"], "energy": 51.0}}}
     assert [p for p in golden.compare(ref, changed, tmp_path / "after") if "(motion)" in p] == [
-        "metric energy (motion): 51.0, golden 50.0 (rtol 1e-06)"]
+        f"metric energy (motion): 51.0, golden 50.0 (rtol {golden.METRIC_RTOL['energy']:g})"]
     assert golden.compare(ref, changed, tmp_path / "before") == []

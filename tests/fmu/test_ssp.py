@@ -40,9 +40,8 @@ LIBCOSIM_ORDER = ["bench", "controller", "load_pid", "reference"]
 
 
 def scenario(name: str = "switching", duration: float = 0.4, **changes) -> sc.Scenario:
-    """A paper scenario with noise-free sensors: the controller FMU draws its noise from its own
-    generator (xoshiro256**), the native run from NumPy's, so only noise-free runs are compared bit
-    for bit; the noise itself is tested on its own (``test_noise_is_drawn_from_the_seed``)."""
+    """A paper scenario with noise-free sensors, short (the paper's noise, which the controller FMU
+    draws from the native run's generator, is compared in ``test_the_paper_run_with_its_noise``)."""
     data = sc.load(ROOT / "scenarios" / "paper" / f"{name}.yaml").resolved()
     data["sensing"] = {**data["sensing"], "y_noise": 0.0, "y_quant": 0.0, "p_noise": 0.0}
     for key, value in changes.items():
@@ -186,6 +185,53 @@ def test_ssp_run_equals_the_native_run_bit_for_bit(fmus, tmp_path, order, sensin
     assert np.array_equal(native.trace["u"], ssp.trace["controller.u"][shift:n + shift])
     for key in ("energy", "mean_abs_error", "std_u", "mean_alpha"):
         assert native.metrics[key] == ssp.metrics[key], key
+
+
+@pytest.mark.slow
+def test_the_paper_run_with_its_noise_equals_its_ssp_export_bit_for_bit(fmus, tmp_path):
+    """The shipped paper switching scenario, 60 s with its sensor noise: the controller FMU and the
+    native run draw from one generator (docs/model.md §5.1), so the export gives the run's bits."""
+    s = sc.load(ROOT / "scenarios" / "paper" / "switching.yaml")
+    assert s.sensing.y_noise > 0 and s.sensing.p_noise > 0
+    native = run_scenario(s, plots=False)
+    ssp = run_ssp(export_ssp(s, tmp_path / "paper.ssp", fmus))
+    n = native.trace["y"].size
+    assert ssp.ok and n == s.n_steps == 300_000
+    assert np.array_equal(native.trace["y"], ssp.trace["bench.y"][:n])
+    assert np.array_equal(native.trace["u"], ssp.trace["controller.u"][1:n + 1])
+    for key in ("energy", "mean_abs_error", "std_u", "mean_alpha"):
+        assert native.metrics[key] == ssp.metrics[key], key
+
+
+def _documented_fmpy_call() -> str:
+    """The code block of docs/model.md that runs an exported archive in FMPy with its bindings."""
+    text = (ROOT / "docs" / "model.md").read_text()
+    start = text.index("# FMPy: simulate an exported archive with the scenario's parameters")
+    return text[start:text.index("```", start)]
+
+
+def test_the_documented_fmpy_call_applies_the_archives_bindings(fmus, tmp_path, monkeypatch):
+    import fmpy.ssp.simulation as fmpy_ssp
+
+    s = scenario("switching", duration=0.02)
+    path = export_ssp(s, tmp_path / "switching.ssp", fmus)
+    applied = []
+    real = fmpy_ssp.set_value
+    monkeypatch.setattr(fmpy_ssp, "set_value", lambda c, name, value: (applied.append((c.name, name, value)),
+                                                                       real(c, name, value))[1])
+    code = _documented_fmpy_call().replace("stop_time=1.0", "stop_time=0.02")
+    namespace: dict = {}
+    monkeypatch.chdir(tmp_path)
+    exec(code, namespace)
+    bound = {(p.name.partition(".")[0], p.name.partition(".")[2]): p.value
+             for p in namespace["bindings"]("switching.ssp").parameters}
+    assert {("bench", "phi_scale"), ("bench", "F_c"), ("controller", "y_noise")} <= set(bound)
+    bench_values = {name: float(v) for c, name, v in applied if c == "bench" and name in ("phi_scale", "F_c")}
+    assert bench_values == {"phi_scale": s.bench["phi_scale"], "F_c": s.bench["F_c"]}
+    assert {(c, name) for c, name, _ in applied} >= set(bound)  # every binding reached its FMU
+    # and it matters: with FMPy's defaults the bench is another one
+    plain = fmpy_ssp.simulate_ssp(str(path), stop_time=0.02, step_size=H)
+    assert not np.array_equal(plain["bench.y"], namespace["result"]["bench.y"])
 
 
 @pytest.mark.parametrize("changes", [

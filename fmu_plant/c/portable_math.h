@@ -22,6 +22,8 @@
 #define PORTABLE_MATH_H
 
 #include <math.h>
+#include <stdint.h>
+#include <string.h>
 
 #define PM_LN2_HI 0x1.62e42ffp-1              /* ln 2 to 32 bits: k*PM_LN2_HI is exact for |k| < 2^21 */
 #define PM_LN2_LO (-0x1.718432a1b0e26p-35)    /* ln 2 - PM_LN2_HI */
@@ -34,6 +36,26 @@
 #define PM_TWO_OVER_PI 0x1.45f306dc9c883p-1
 #define PM_EXP_MAX 709.782712893384           /* above: exp overflows */
 #define PM_EXP_MIN (-745.1332191019412)       /* below: exp is 0 */
+
+/* x * 2^k, exactly as ldexp gives it; without its call where 2^k is a normal double (then the
+ * product is exact unless it leaves the normal range, where ldexp's answer is taken) */
+static inline double pm_scale2(double x, int k) {
+    uint64_t bits;
+    double two_k, y;
+    if (k < -1021 || k > 1023) return ldexp(x, k);
+    bits = (uint64_t)(k + 1023) << 52;
+    memcpy(&two_k, &bits, sizeof two_k);
+    y = x * two_k;
+    return fabs(y) >= 0x1p-1022 && fabs(y) <= 0x1.fffffffffffffp+1023 ? y : ldexp(x, k);
+}
+
+/* floor(t), exact, without the C library's call where |t| < 2^30 (a conversion to int instead) */
+static inline double pm_floor(double t) {
+    int i;
+    if (!(fabs(t) < 0x1p30)) return floor(t);
+    i = (int)t; /* truncates towards 0 */
+    return (double)(t < (double)i ? i - 1 : i);
+}
 
 /* e^r - 1 for |r| <= ln2/2: sum of r^n/n!, n = 1..14, by Horner's rule (1/n! rounded to nearest) */
 static inline double pm_expm1_reduced(double r) {
@@ -58,9 +80,9 @@ static inline double pm_exp(double x) {
     if (x != x) return x;
     if (x > PM_EXP_MAX) return HUGE_VAL;
     if (x < PM_EXP_MIN) return 0.0;
-    k = floor(x * PM_INV_LN2 + 0.5);
+    k = pm_floor(x * PM_INV_LN2 + 0.5);
     r = (x - k * PM_LN2_HI) - k * PM_LN2_LO;
-    return ldexp(1.0 + pm_expm1_reduced(r), (int)k);
+    return pm_scale2(1.0 + pm_expm1_reduced(r), (int)k);
 }
 
 static inline double pm_expm1(double x) {
@@ -69,10 +91,10 @@ static inline double pm_expm1(double x) {
     if (fabs(x) <= PM_HALF_LN2) return pm_expm1_reduced(x);
     if (x > 40.0) return pm_exp(x) - 1.0; /* e^40 > 2^53: the -1 is below the last bit */
     if (x < -40.0) return -1.0;           /* e^-40 < 2^-54 */
-    k = floor(x * PM_INV_LN2 + 0.5);
+    k = pm_floor(x * PM_INV_LN2 + 0.5);
     r = (x - k * PM_LN2_HI) - k * PM_LN2_LO;
     em = pm_expm1_reduced(r);
-    two_k = ldexp(1.0, (int)k);
+    two_k = pm_scale2(1.0, (int)k);
     return two_k * em + (two_k - 1.0); /* 2^k (1 + em) - 1, both terms exact or nearly */
 }
 
@@ -164,9 +186,9 @@ static inline double pm_pow(double x, double y) {
     pl += y * lo;
     if (ph > PM_EXP_MAX) return HUGE_VAL;
     if (ph < PM_EXP_MIN) return 0.0;
-    k = floor(ph * PM_INV_LN2 + 0.5);
+    k = pm_floor(ph * PM_INV_LN2 + 0.5);
     r = ((ph - k * PM_LN2_HI) + pl) - k * PM_LN2_LO;
-    return ldexp(1.0 + pm_expm1_reduced(r), (int)k);
+    return pm_scale2(1.0 + pm_expm1_reduced(r), (int)k);
 }
 
 /* x^n for a whole n >= 0 by repeated products (the order the Python twin uses) */
@@ -185,11 +207,11 @@ static inline double pm_cbrt(double x) {
     m = frexp(a, &e); /* a = m 2^e, 1/2 <= m < 1 */
     rem = e % 3;
     if (rem < 0) rem += 3;
-    m = ldexp(m, rem); /* m in [1/2, 4), e - rem a multiple of 3 */
+    m = pm_scale2(m, rem); /* m in [1/2, 4), e - rem a multiple of 3 */
     e -= rem;
     y = 0.6 + 0.3 * m; /* within 14 % of cbrt(m) on [1/2, 4) */
     for (i = 0; i < 6; i++) y = y - (y - m / (y * y)) / 3.0; /* Newton: quadratic, 14 % -> 1e-16 in 5 */
-    return copysign(ldexp(y, e / 3), x);
+    return copysign(pm_scale2(y, e / 3), x);
 }
 
 /* sin and cos of |r| <= pi/4: Taylor's series to r^19 and r^18 */
@@ -223,8 +245,8 @@ static inline double pm_cos_reduced(double r) {
 
 /* x = k pi/2 + r, |r| <= pi/4 (about), q = k mod 4 */
 static inline double pm_reduce_pio2(double x, int *q) {
-    double k = floor(x * PM_TWO_OVER_PI + 0.5);
-    *q = (int)(k - 4.0 * floor(k * 0.25));
+    double k = pm_floor(x * PM_TWO_OVER_PI + 0.5);
+    *q = (int)(k - 4.0 * pm_floor(k * 0.25));
     return ((x - k * PM_PIO2_1) - k * PM_PIO2_2) - k * PM_PIO2_3;
 }
 

@@ -66,7 +66,7 @@ def _unary(name: str, x: Any) -> Any:
 
 
 def exp(x: Any) -> Any:
-    """``e^x`` (at most 1 ulp from the correctly rounded value on the models' ranges)."""
+    """``e^x`` (within 1 ulp of glibc's on the models' ranges: tests/fmu/test_portable_math.py)."""
     return _unary("exp", x)
 
 

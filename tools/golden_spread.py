@@ -23,6 +23,7 @@ sys.path.insert(0, str(ROOT))
 from cosim import scenario as sc  # noqa: E402
 from cosim.execution.run import run_scenario  # noqa: E402
 from cosim.reports import golden  # noqa: E402
+from fmu_plant.bench_model import P_START  # noqa: E402
 
 METRICS = ("energy", "mean_abs_error", "std_u", "mean_alpha")
 CHAMBERS = ("p_P_start", "p_N_start", "p_P_load_start", "p_N_load_start")
@@ -34,7 +35,7 @@ def members(path: Path) -> list[tuple[str, sc.Scenario]]:
     data["output"] = {**data["output"], "trace": False}
     out = [("golden", sc.from_data(data))]
     for key in CHAMBERS:
-        start = float(data["bench"].get(key, 5.3005e5))
+        start = float(data["bench"].get(key, P_START))
         for direction in (math.inf, -math.inf):
             bench = {**data["bench"], key: math.nextafter(start, direction)}
             out.append((f"{key} {'+' if direction > 0 else '-'}1 ulp", sc.from_data({**data, "bench": bench})))

@@ -8,8 +8,9 @@
  * comparisons, and the exact operations floor, fabs, copysign, ldexp and frexp; compiled without
  * contraction into fused multiply-adds (-ffp-contract=off, the default of ISO C modes and of MSVC),
  * they give one result per argument everywhere. tests/fmu/test_portable_math.py measures their
- * error against the platform's libm (at most 2 ulp for exp, log, tanh, sin, cos and cbrt on the
- * ranges the models use, 3 ulp for pow) and proves the bits do not depend on the libm.
+ * distance from glibc's answers on the ranges the models use and beyond (1 ulp for exp, log, cos
+ * and pow, 2 for sin, 3 for tanh and cbrt), and tests/portability proves the bits do not depend
+ * on the C library.
  *
  * Every function is static inline: each file that includes the header gets its own copy, and an
  * unused one costs nothing. Methods (all textbook): exp and expm1 by reduction x = k ln2 + r,
@@ -250,12 +251,9 @@ static inline double pm_reduce_pio2(double x, int *q) {
     return ((x - k * PM_PIO2_1) - k * PM_PIO2_2) - k * PM_PIO2_3;
 }
 
-static inline double pm_sin(double x) {
-    int q;
-    double r;
-    if (x != x || fabs(x) == HUGE_VAL) return x - x;
-    r = pm_reduce_pio2(x, &q);
-    switch (q) {
+/* sin(r + q pi/2) for |r| <= pi/4, q in 0..3 */
+static inline double pm_sin_quadrant(double r, int q) {
+    switch (q & 3) {
     case 0: return pm_sin_reduced(r);
     case 1: return pm_cos_reduced(r);
     case 2: return -pm_sin_reduced(r);
@@ -263,17 +261,22 @@ static inline double pm_sin(double x) {
     }
 }
 
+static inline double pm_sin(double x) {
+    int q;
+    double r;
+    if (x != x || fabs(x) == HUGE_VAL) return x - x;
+    if (x == 0.0) return x; /* keeps the sign of -0 */
+    r = pm_reduce_pio2(x, &q);
+    return pm_sin_quadrant(r, q);
+}
+
+/* cos x = sin(x + pi/2): one quadrant on */
 static inline double pm_cos(double x) {
     int q;
     double r;
     if (x != x || fabs(x) == HUGE_VAL) return x - x;
     r = pm_reduce_pio2(x, &q);
-    switch (q) {
-    case 0: return pm_cos_reduced(r);
-    case 1: return -pm_sin_reduced(r);
-    case 2: return -pm_cos_reduced(r);
-    default: return pm_sin_reduced(r);
-    }
+    return pm_sin_quadrant(r, q + 1);
 }
 
 #endif /* PORTABLE_MATH_H */

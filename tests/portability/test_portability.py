@@ -20,7 +20,6 @@ from __future__ import annotations
 import json
 import os
 import platform
-import shutil
 import subprocess
 import sys
 import textwrap
@@ -35,6 +34,7 @@ except ImportError:  # NumPy 1.x
     from numpy.core._multiarray_umath import __cpu_dispatch__, __cpu_features__
 
 from cosim.reports import golden
+from fmu_plant.build import find_compiler
 
 pytestmark = [pytest.mark.fmu, pytest.mark.slow]
 
@@ -93,10 +93,9 @@ def _perturbed_env(shim: Path, report: Path) -> dict[str, str]:
 def shim(tmp_path_factory) -> Path:
     if platform.system() != "Linux" or platform.libc_ver()[0] != "glibc":
         pytest.skip("the libm shim is loaded with LD_PRELOAD, which needs Linux with glibc")
-    cc = shutil.which(os.environ.get("CC", "cc")) or shutil.which("gcc")
-    assert cc, "no C compiler (the project's build needs one anyway)"
     lib = tmp_path_factory.mktemp("shim") / "libm_shim.so"
-    subprocess.run([cc, "-O2", "-fPIC", "-shared", "-o", str(lib), str(SHIM), "-ldl", "-lm"], check=True)
+    subprocess.run([*find_compiler().split(), "-O2", "-fPIC", "-shared", "-o", str(lib), str(SHIM), "-ldl", "-lm"],
+                   check=True)
     return lib
 
 

@@ -103,7 +103,7 @@ def child_fmpy(duration: float, timing: bool = False) -> dict:
     from controller.base import Measurement, Reference
     from cosim.execution.recorder import CHUNK, MetricSums
     from cosim.execution.run import load_reference, make_controller, position_reference
-    from fmu_plant.build import build_all
+    from cosim.fmus import build_all
 
     s = _scenario(duration, trace=False)
     paths = build_all()
@@ -215,7 +215,7 @@ def main() -> None:
         kind, duration = args.child[0], float(args.child[1])
         print(json.dumps(children[kind](duration)))
         return
-    from fmu_plant.build import build_all
+    from cosim.fmus import build_all
 
     build_all()
     print(f"paper switching scenario, median of {args.reps} (each run in its own process)\n")

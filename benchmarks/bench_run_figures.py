@@ -84,7 +84,7 @@ def main() -> None:
     p.add_argument("--long", type=float, default=600.0, help="the long run's duration (s) for the memory check")
     args = p.parse_args()
 
-    from fmu_plant.build import build_all
+    from cosim.fmus import build_all
 
     build_all()  # built once here, not inside the first run's clock
     with tempfile.TemporaryDirectory() as folder:

@@ -54,7 +54,7 @@ def main() -> None:
     if args.child:
         print(json.dumps(child(args.child, args.duration)))
         return
-    from fmu_plant.build import build_all
+    from cosim.fmus import build_all
 
     build_all()
     rows = {}

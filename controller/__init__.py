@@ -26,7 +26,7 @@ from .laws import (
     sign,
     signed_power,
 )
-from .nominal import NOMINAL_OVERRIDES, BenchModel, nominal_model, nominal_parameters
+from .nominal import NOMINAL_OVERRIDES, NominalModel, nominal_model, nominal_parameters
 from .pid import PositionPID
 from .sensing import LevantDifferentiator, Sensing, StateVariableFilter
 from .sliding import SlidingModeController
@@ -48,7 +48,6 @@ __all__ = [
     "NOMINAL_OVERRIDES",
     "REQUIRED_TRACE_KEYS",
     "SENSING_DEFAULTS",
-    "BenchModel",
     "BoundStats",
     "BoundsEstimate",
     "Continuous",
@@ -58,6 +57,7 @@ __all__ = [
     "LevantDifferentiator",
     "Linear",
     "Measurement",
+    "NominalModel",
     "PositionPID",
     "Reference",
     "Sensing",

@@ -69,7 +69,7 @@ class Controller(ABC):
         (the default: the master calls :meth:`step`). A twin has ``function`` (the address of
         ``int step(void *state, double t, const double *measured, const double *reference,
         double *out)``), ``state``, ``begin_chunk(n)`` and ``write_back()``; see
-        :class:`controller.native.NativeSlidingMode`, and it must give the same bits as ``step``."""
+        :class:`controller.compiled.NativeSlidingMode`, and it must give the same bits as ``step``."""
         return None
 
     @abstractmethod

@@ -22,11 +22,11 @@ The same code serves two parameter sets:
 
 * :func:`nominal_model` - what the controller knows (docs/model.md §2.2 defaults, polynomial flow model,
   ``phi_scale = psi_scale = 1``, ``F_c = 0``, ``tau_valve = 0``, ``T = 293``);
-* ``BenchModel(params)`` with any bench parameters (ISO 6358 or polynomial, scales, ``T``): the
+* ``NominalModel(params)`` with any bench parameters (ISO 6358 or polynomial, scales, ``T``): the
   "true" ``Psi``/``Phi`` used to estimate ``a`` and ``b`` of eq. (6) (:mod:`controller.theorem`).
 
 The array methods call :func:`fmu_plant.physics.flow_terms`; the controller's per-sample path
-(:meth:`BenchModel.float_coefficients`) uses the coefficients of
+(:meth:`NominalModel.float_coefficients`) uses the coefficients of
 :func:`fmu_plant.physics.polynomial_fit`, scaled once, evaluated by Horner's rule on floats.
 """
 
@@ -69,7 +69,7 @@ def _flow_model_code(flow_model: Any) -> int:
     return code
 
 
-class BenchModel:
+class NominalModel:
     """``Psi`` and ``Phi`` of eq. (3) for one bench parameter set (floats or NumPy arrays).
 
     Parameters
@@ -158,6 +158,6 @@ class BenchModel:
         return phi, plus, minus
 
 
-def nominal_model() -> BenchModel:
+def nominal_model() -> NominalModel:
     """The controller's nominal model ``Psi_nom``, ``Phi_nom`` (docs/model.md §4)."""
-    return BenchModel(nominal_parameters())
+    return NominalModel(nominal_parameters())

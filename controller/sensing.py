@@ -387,7 +387,7 @@ class Sensing:
     def next_noise(self, n: int) -> np.ndarray:
         """The noise of the next ``n`` samples, rows ``(y, p_P, p_N)`` (shape ``(3, n)``), taken
         from the same blocks as :meth:`corrupt` takes them, which then continues after them (the
-        compiled controller, :mod:`controller.native`, adds them in C)."""
+        compiled controller, :mod:`controller.compiled`, adds them in C)."""
         out = np.empty((3, n))
         j = 0
         while j < n:

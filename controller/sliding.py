@@ -6,11 +6,11 @@ from typing import TYPE_CHECKING
 
 from .base import Controller, ControlOutput, Measurement, Reference
 from .laws import ExponentPolicy, homogeneous_omega
-from .nominal import BenchModel, nominal_model
+from .nominal import NominalModel, nominal_model
 from .sensing import Sensing
 
 if TYPE_CHECKING:
-    from .native import NativeSlidingMode
+    from .compiled import NativeSlidingMode
 
 _NAN = float("nan")
 
@@ -66,7 +66,7 @@ class SlidingModeController(Controller):
         u_max: float = 10.0,
         delay_samples: int = 0,
         sensing: Sensing | None = None,
-        nominal: BenchModel | None = None,
+        nominal: NominalModel | None = None,
     ) -> None:
         if not Ts > 0.0:
             raise ValueError(f"Ts must be > 0, got {Ts!r}")
@@ -127,10 +127,10 @@ class SlidingModeController(Controller):
         self._hoist()
 
     def native(self) -> NativeSlidingMode | None:
-        """The compiled twin of this controller in its current state (:mod:`controller.native`),
+        """The compiled twin of this controller in its current state (:mod:`controller.compiled`),
         bit-identical to :meth:`step`; ``None`` if a piece (a subclass's ``step``, another policy
         or sensing class) has no twin."""
-        from .native import NativeSlidingMode, supports
+        from .compiled import NativeSlidingMode, supports
 
         return NativeSlidingMode(self) if supports(self) else None
 

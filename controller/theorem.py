@@ -28,7 +28,7 @@ import numpy as np
 
 from fmu_plant import physics
 
-from .nominal import BenchModel, nominal_model
+from .nominal import NominalModel, nominal_model
 
 
 @dataclass(frozen=True)
@@ -230,7 +230,7 @@ def estimate_bounds(
     *,
     t_from: float = 0.0,
     reversal_window: float = 5e-3,
-    nominal: BenchModel | None = None,
+    nominal: NominalModel | None = None,
 ) -> BoundsEstimate:
     """Estimate ``a(x, t)`` and ``b(x, t)`` of eq. (6) along a recorded run (docs/model.md §4).
 
@@ -279,7 +279,7 @@ def estimate_bounds(
     if n < 3 or any(x.shape != (n,) for x in col.values()):
         raise ValueError("estimate_bounds: the trace's arrays must be 1-D, of one length >= 3")
 
-    truth = BenchModel(bench_params)
+    truth = NominalModel(bench_params)
     nominal = nominal if nominal is not None else nominal_model()
     t, y, v, p_P, p_N = col["t"], col["y"], col["v"], col["p_P"], col["p_N"]
     dy_ref, ddy_ref = col["dy_ref"], col["ddy_ref"]

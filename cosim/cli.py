@@ -12,7 +12,7 @@ import time
 from collections.abc import Iterator, Sequence
 from pathlib import Path
 
-from .execution import stop_signals  # the package alone, which loads nothing heavy
+from .execution.signals import stop_signals  # loads nothing heavy
 
 
 def _stopped_while_starting(signum, _frame) -> None:
@@ -197,13 +197,14 @@ def _show_builds() -> None:
 
 
 def _build_fmus(force: bool = False) -> dict[str, Path]:
-    from fmu_plant.build import BuildError, build_all
+    from cosim.fmus import build_all
+    from fmu_plant.build import BuildError
 
     _show_builds()
     try:
         paths = build_all(force=force)
-        from controller.native import library as controller_library
-        from cosim.execution.native import library as kernel_library
+        from controller.compiled import library as controller_library
+        from cosim.execution.kernel import library as kernel_library
 
         kernel_library()  # compiled here rather than inside the first run's timing
         controller_library()

@@ -1,11 +1,12 @@
-"""``python -m fmu_plant build [--out DIR] [--force]``: build the FMUs and print their paths."""
+"""``python -m fmu_plant build [--out DIR] [--force]``: build this package's two FMUs (the bench and
+its load PID) and print their paths; all four: ``cosim build-fmu``."""
 
 from __future__ import annotations
 
 import argparse
 import sys
 
-from .build import BuildError, build_all
+from .build import RECIPES, BuildError, build_fmus
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -16,7 +17,7 @@ def main(argv: list[str] | None = None) -> int:
     b.add_argument("--force", action="store_true", help="rebuild even when the cache is up to date")
     args = parser.parse_args(argv)
     try:
-        paths = build_all(args.out, force=args.force)
+        paths = build_fmus(RECIPES, args.out, force=args.force)
     except BuildError as e:
         print(f"error: {e}", file=sys.stderr)
         return 1

@@ -1,10 +1,15 @@
 """Build the project's FMI 2.0 FMUs (the bench with Model Exchange too): generate, compile, zip (docs/model.md §3).
 
-``build_all(out_dir="build/fmus", force=False)`` writes ``ElectropneumaticBench.fmu``,
-``LoadForcePID.fmu`` (CasADi models), ``PaperReference.fmu`` and ``SlidingModeController.fmu``
-(hand-written C models, :mod:`fmu_plant.sampled`: the same generation of ``modelDescription.xml``,
-``model_config.h`` and documentation, the sampled wrapper instead of the CasADi one, no
-equations to generate) and returns their paths by model identifier. For each CasADi model:
+An FMU is built from a :class:`Recipe`: its model identifier, the factory of its model (a CasADi
+:class:`~fmu_plant.model.ModelDefinition` or a hand-written
+:class:`~fmu_plant.handwritten.HandWrittenModel`) and the Python modules whose code makes its files.
+:data:`RECIPES` holds this package's two, ``ElectropneumaticBench`` and ``LoadForcePID``;
+:func:`build_fmus` builds any recipes into a folder and returns their paths by model identifier.
+The project's four FMUs together (with ``PaperReference`` and ``SlidingModeController`` of
+:mod:`controller.fmus`, hand-written C: the same generation of ``modelDescription.xml``,
+``model_config.h`` and documentation, the sampled wrapper instead of the CasADi one, no equations
+to generate) are :func:`cosim.fmus.build_all`, the layer that knows both packages. For each CasADi
+model:
 
 1. :func:`fmu_plant.codegen.generate` writes the equations' C, ``model_config.h`` and
    ``modelDescription.xml`` into ``<out_dir>/<id>/``;
@@ -45,13 +50,14 @@ import sys
 import tempfile
 import zipfile
 from collections.abc import Callable
+from dataclasses import dataclass
 from datetime import UTC, datetime
 from importlib import metadata
 from pathlib import Path
 
 import fmpy
 
-from . import codegen, sampled
+from . import codegen, handwritten
 from .bench_model import bench
 from .model import ModelDefinition
 from .pid_model import load_pid
@@ -71,10 +77,29 @@ PLATFORM = "linux64"
 DISTRIBUTION = "pneumatic-cosim"
 AUTHOR = "the pneumatic-cosim authors"
 
-#: The CasADi models of the project's FMUs: identifier -> factory.
-MODELS: dict[str, Callable[[], ModelDefinition]] = {"ElectropneumaticBench": bench, "LoadForcePID": load_pid}
-#: The hand-written models: identifier -> factory (:mod:`fmu_plant.sampled`).
-SAMPLED_MODELS = sampled.MODELS
+
+
+@dataclass(frozen=True)
+class Recipe:
+    """What one FMU is built from: its model identifier, the factory of its model (a CasADi
+    :class:`~fmu_plant.model.ModelDefinition` or a hand-written
+    :class:`~fmu_plant.handwritten.HandWrittenModel`) and the Python modules beyond this package's
+    whose code, tables and docstrings make its files (part of its content hash)."""
+
+    model_id: str
+    model: Callable[[], ModelDefinition | handwritten.HandWrittenModel]
+    python: tuple[Path, ...] = ()
+
+    @property
+    def handwritten(self) -> bool:
+        return isinstance(self.model(), handwritten.HandWrittenModel)
+
+
+#: This package's FMUs, the CasADi models: identifier -> recipe.
+RECIPES: dict[str, Recipe] = {
+    "ElectropneumaticBench": Recipe("ElectropneumaticBench", bench),
+    "LoadForcePID": Recipe("LoadForcePID", load_pid),
+}
 
 
 #: Says what is being built, when something is (a cached build says nothing); ``cosim`` shows it.
@@ -117,25 +142,25 @@ def _run(cmd: list[str], what: str) -> None:
 
 
 def _documentation_html(model) -> str:
-    """The FMU's ``documentation/index.html``; docutils is loaded only by a build, not by every run."""
-    from . import docs
+    """The FMU's ``documentation/index.html``. Deferred import: docutils costs about 25 ms
+    (``python -X importtime``) and only a build that is not cached needs it, not every run."""
+    from . import documentation
 
-    return docs.documentation_html(model)
+    return documentation.documentation_html(model)
 
 
-def source_files(model_id: str) -> list[Path]:
-    """Every file the FMU ``model_id`` is built from: the C copied into its ``sources/`` (the
+def source_files(recipe: Recipe) -> list[Path]:
+    """Every file the FMU of ``recipe`` is built from: the C copied into its ``sources/`` (the
     wrapper and the core it includes, the model's C files, the FMI headers) and the source of every
     module of the project that its build runs, whose code, tables and docstrings make its C, ``modelDescription.xml``,
-    ``model_config.h`` and ``documentation/index.html``: all of ``fmu_plant`` and, for the
-    hand-written models, the ``controller`` package (the law's defaults and docstring) and the
-    reference of ``cosim.execution``. tests/fmu/test_build.py checks this against the modules a
-    build imports and the files its ``sources/`` holds."""
-    python = sorted(PACKAGE_DIR.glob("*.py"))
-    if model_id in SAMPLED_MODELS:
-        c_files = [sampled.WRAPPER_SOURCE, codegen.WRAPPER_CORE, *SAMPLED_MODELS[model_id]().sources]
-        python += [*sorted((CHECKOUT / "controller").glob("*.py")), CHECKOUT / "cosim" / "__init__.py",
-                   *(CHECKOUT / "cosim" / "execution" / n for n in ("__init__.py", "reference.py"))]
+    ``model_config.h`` and ``documentation/index.html``: all of ``fmu_plant`` and the recipe's own
+    (for the hand-written models, the ``controller`` package: the law's defaults and docstring, the
+    reference). tests/fmu/test_build.py checks this against the modules a build imports and the
+    files its ``sources/`` holds."""
+    python = [*sorted(PACKAGE_DIR.glob("*.py")), *recipe.python]
+    model = recipe.model()
+    if isinstance(model, handwritten.HandWrittenModel):
+        c_files = [handwritten.WRAPPER_SOURCE, codegen.WRAPPER_CORE, *model.sources]
     else:
         c_files = [codegen.WRAPPER_SOURCE, codegen.WRAPPER_CORE, codegen.PORTABLE_MATH]
     return [*python, *c_files, *(FMI_HEADER_DIR / n for n in FMI_HEADERS)]
@@ -148,25 +173,25 @@ def _distribution() -> tuple[str, str]:
     return info["Version"], info.get("License-Expression") or info.get("License") or ""
 
 
-def provenance(model_id: str) -> codegen.Provenance:
-    """Version, author, license and generation date of the FMU ``model_id`` (see the module doc)."""
+def provenance(recipe: Recipe) -> codegen.Provenance:
+    """Version, author, license and generation date of the FMU of ``recipe`` (see the module doc)."""
     version, license = _distribution()
     epoch = os.environ.get("SOURCE_DATE_EPOCH")
-    seconds = int(epoch) if epoch else max(int(f.stat().st_mtime) for f in source_files(model_id))
+    seconds = int(epoch) if epoch else max(int(f.stat().st_mtime) for f in source_files(recipe))
     date = datetime.fromtimestamp(seconds, UTC).strftime("%Y-%m-%dT%H:%M:%SZ")
     return codegen.Provenance(version=version, author=AUTHOR, license=license, generation_date=date)
 
 
-def content_hash(model_id: str, cc: str) -> str:
-    """SHA-256 of everything the FMU ``model_id`` depends on: its files (:func:`source_files`, each
+def content_hash(recipe: Recipe, cc: str) -> str:
+    """SHA-256 of everything the FMU of ``recipe`` depends on: its files (:func:`source_files`, each
     by its path in the checkout), the versions of the libraries whose output goes into it
     (:data:`LIBRARIES`) and of Python, the compiler command, its version and flags, the platform and
     the FMU's provenance."""
     h = hashlib.sha256()
-    for f in source_files(model_id):
+    for f in source_files(recipe):
         name = f.relative_to(CHECKOUT).as_posix() if f.is_relative_to(CHECKOUT) else f.name
         h.update(name.encode() + b"\0" + f.read_bytes() + b"\0")
-    info = provenance(model_id)
+    info = provenance(recipe)
     # the date too: a touched source is a rebuild, so that a cached FMU is the bytes a build gives
     for extra in (*(metadata.version(lib) for lib in LIBRARIES), platform.python_version(), cc,
                   compiler_version(cc), " ".join(COMMON_FLAGS + WRAPPER_FLAGS), sys.platform,
@@ -206,16 +231,17 @@ def write_zip(fmu: Path, root: Path) -> None:
     tmp.replace(fmu)
 
 
-def build_fmu(model_id: str, out_dir: Path, force: bool = False) -> Path:
-    """Build (or reuse from the cache) the FMU of ``model_id`` in ``out_dir``.
+def build_fmu(recipe: Recipe, out_dir: Path, force: bool = False) -> Path:
+    """Build (or reuse from the cache) the FMU of ``recipe`` in ``out_dir``.
 
     Safe when several processes build into the same folder: a lock file serialises them, each
     build works in a private temporary folder, and the FMU replaces the old one atomically.
     """
     cc = find_compiler()
+    model_id = recipe.model_id
     fmu = out_dir / f"{model_id}.fmu"
     stamp = out_dir / f"{model_id}.fmu.sha256"
-    digest = content_hash(model_id, cc)
+    digest = content_hash(recipe, cc)
 
     def cached() -> bool:
         return not force and fmu.is_file() and stamp.is_file() and stamp.read_text().strip() == digest
@@ -230,7 +256,7 @@ def build_fmu(model_id: str, out_dir: Path, force: bool = False) -> Path:
                  "forced: the cache is not used" if force else "once: it is cached")
         work = Path(tempfile.mkdtemp(prefix=f".{model_id}-", dir=out_dir))
         try:
-            _build_in(model_id, cc, work, fmu)
+            _build_in(recipe, cc, work, fmu)
             stamp.write_text(digest + "\n")
             kept = out_dir / model_id  # the unzipped tree, kept for inspection
             shutil.rmtree(kept, ignore_errors=True)
@@ -240,32 +266,34 @@ def build_fmu(model_id: str, out_dir: Path, force: bool = False) -> Path:
     return fmu
 
 
-def _build_sampled_in(model_id: str, cc: str, root: Path) -> sampled.SampledModel:
-    """Generate and compile the hand-written model ``model_id`` into the FMU tree ``root``."""
+def _build_handwritten_in(recipe: Recipe, cc: str, root: Path) -> handwritten.HandWrittenModel:
+    """Generate and compile the hand-written model of ``recipe`` into the FMU tree ``root``."""
     sources = root / "sources"
-    model = SAMPLED_MODELS[model_id]()
-    sampled.generate(model, sources, provenance(model_id))
+    model_id = recipe.model_id
+    model = recipe.model()
+    handwritten.generate(model, sources, provenance(recipe))
     for name in FMI_HEADERS:
         shutil.copy(FMI_HEADER_DIR / name, sources / name)
     target = root / "binaries" / PLATFORM / f"{model_id}.so"
     target.parent.mkdir(parents=True)
     _run([*cc.split(), *COMMON_FLAGS, *WRAPPER_FLAGS, "-shared", "-I", str(sources), "-o", str(target),
-          str(sources / sampled.WRAPPER_SOURCE.name), "-lm"], f"the FMU {model_id}")
+          str(sources / handwritten.WRAPPER_SOURCE.name), "-lm"], f"the FMU {model_id}")
     return model
 
 
-def _build_in(model_id: str, cc: str, work: Path, fmu: Path) -> None:
-    """Generate, compile and zip the FMU of ``model_id`` in the folder ``work``."""
+def _build_in(recipe: Recipe, cc: str, work: Path, fmu: Path) -> None:
+    """Generate, compile and zip the FMU of ``recipe`` in the folder ``work``."""
     root = work / "fmu"
     sources = root / "sources"
-    if model_id in SAMPLED_MODELS:
-        model = _build_sampled_in(model_id, cc, root)
+    model_id = recipe.model_id
+    if recipe.handwritten:
+        model = _build_handwritten_in(recipe, cc, root)
         (root / "documentation").mkdir()
         (root / "documentation" / "index.html").write_text(_documentation_html(model))
         write_zip(fmu, root)
         return
-    model = MODELS[model_id]()
-    codegen.generate(model, sources, provenance(model_id))
+    model = recipe.model()
+    codegen.generate(model, sources, provenance(recipe))
     for wrapper in (codegen.WRAPPER_SOURCE, codegen.WRAPPER_CORE, codegen.PORTABLE_MATH):
         shutil.copy(wrapper, sources / wrapper.name)
     for name in FMI_HEADERS:
@@ -287,10 +315,9 @@ def build_root() -> Path:
     return cache / "pneumatic-cosim"
 
 
-def build_all(out_dir: str | Path | None = None, force: bool = False) -> dict[str, Path]:
-    """Build ``ElectropneumaticBench.fmu``, ``LoadForcePID.fmu``, ``PaperReference.fmu`` and
-    ``SlidingModeController.fmu`` into ``out_dir``
-    (default: ``fmus/`` under :func:`build_root`, whatever the current directory).
+def build_fmus(recipes: dict[str, Recipe], out_dir: str | Path | None = None, force: bool = False) -> dict[str, Path]:
+    """Build the FMUs of ``recipes`` into ``out_dir`` (default: ``fmus/`` under :func:`build_root`,
+    whatever the current directory).
 
     Returns ``{model_identifier: path}``. Reuses an FMU whose content hash is unchanged unless
     ``force``. Raises :class:`BuildError` (one-line message) when no C compiler is found or a
@@ -298,7 +325,7 @@ def build_all(out_dir: str | Path | None = None, force: bool = False) -> dict[st
     """
     out = Path(out_dir) if out_dir is not None else build_root() / "fmus"
     out.mkdir(parents=True, exist_ok=True)
-    return {model_id: build_fmu(model_id, out, force) for model_id in (*MODELS, *SAMPLED_MODELS)}
+    return {model_id: build_fmu(recipe, out, force) for model_id, recipe in recipes.items()}
 
 
 #: Flags of the project's small hand-written C libraries (the stepping kernel, the compiled

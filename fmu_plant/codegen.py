@@ -286,26 +286,26 @@ def generate_equations(model: ModelDefinition, out_dir: Path) -> tuple[Path, Pat
 # ----------------------------------------------------------------------------------------------
 
 
-def _c_double(x: float) -> str:
+def c_double(x: float) -> str:
     return repr(float(x)) if float(x) == float(x) else "NAN"
 
 
-def _c_string(s: str) -> str:
+def c_string(s: str) -> str:
     return '"' + s.replace("\\", "\\\\").replace('"', '\\"') + '"'
 
 
 def _c_bound(x: float) -> str:
-    return "INFINITY" if x == math.inf else "-INFINITY" if x == -math.inf else _c_double(x)
+    return "INFINITY" if x == math.inf else "-INFINITY" if x == -math.inf else c_double(x)
 
 
-def _var_table(model: ModelDefinition, type_: str) -> list[str]:
+def var_table(model: ModelDefinition, type_: str) -> list[str]:
     """Rows ``{kind, index, name, unit, min, max, open_min}`` of the variables of type ``type_``."""
     rows = []
     for v in model.variables:
         if base_type(v) == type_:
             kind, index = _kind_and_index(model, v)
             rows.append(
-                f"    {{{kind}, {index}, {_c_string(v.name)}, {_c_string(v.unit)}, {_c_bound(v.minimum)}, "
+                f"    {{{kind}, {index}, {c_string(v.name)}, {c_string(v.unit)}, {_c_bound(v.minimum)}, "
                 f"{_c_bound(v.maximum)}, {int(v.open_minimum)}}},"
             )
     return rows
@@ -320,7 +320,7 @@ def _limit_table(model: ModelDefinition) -> list[str]:
         "/* The rows of limits(x, p): values l[i], lower bounds l[N_LIMITS + i], upper l[2*N_LIMITS + i]. */",
         f"#define N_LIMITS {len(rows)}",
         "static const LimitInfo LIMITS[N_LIMITS] = {",
-        *[f"    {{{_c_string(r.name)}, {_c_string(r.unit)}, LIMIT_{r.kind.upper()}, {int(r.strict)}}}," for r in rows],
+        *[f"    {{{c_string(r.name)}, {c_string(r.unit)}, LIMIT_{r.kind.upper()}, {int(r.strict)}}}," for r in rows],
         "};",
     ]
 
@@ -373,7 +373,7 @@ def model_config_header(model: ModelDefinition, guid: str) -> str:
         f'#include "{model.name}_equations.h"',
         "",
         f"#define MODEL_IDENTIFIER {model.name}",
-        f"#define MODEL_GUID {_c_string(guid)}",
+        f"#define MODEL_GUID {c_string(guid)}",
         *[f"#define {k} {v}" for k, v in n.items()],
         "",
         *_function_table(model, rows),
@@ -393,13 +393,13 @@ def model_config_header(model: ModelDefinition, guid: str) -> str:
         "",
         "/* Where each variable lives: kind (input u, parameter p, calculated y, constant) and index. */",
         "static const VariableInfo REAL_VARIABLES[N_REAL] = {",
-        *_var_table(model, "Real"),
+        *var_table(model, "Real"),
         "};",
     ]
     if ints:
         lines += [
             "static const VariableInfo INTEGER_VARIABLES[N_INTEGER] = {",
-            *_var_table(model, "Integer"),
+            *var_table(model, "Integer"),
             "};",
             "/* Allowed range of each Integer variable (its documented values). */",
             "static const int INTEGER_MIN[N_INTEGER] = {"
@@ -414,14 +414,14 @@ def model_config_header(model: ModelDefinition, guid: str) -> str:
         "",
         "/* Default start values. */",
         "static const double U_START[N_U] = {"
-        + ", ".join(_c_double(model.variable(n).start or 0.0) for n in model.inputs) + "};",
+        + ", ".join(c_double(model.variable(n).start or 0.0) for n in model.inputs) + "};",
         "static const double P_START[N_P] = {"
-        + ", ".join(_c_double(defaults[n]) for n in model.parameters) + "};",
+        + ", ".join(c_double(defaults[n]) for n in model.parameters) + "};",
     ]
     if model.constants:
         lines.append(
             "static const double CONSTANTS[N_CONST] = {"
-            + ", ".join(_c_double(c.start) for c in model.constants) + "};"  # type: ignore[arg-type]
+            + ", ".join(c_double(c.start) for c in model.constants) + "};"  # type: ignore[arg-type]
         )
     else:
         lines.append("#define NO_CONSTANTS 1")
@@ -436,11 +436,11 @@ def model_config_header(model: ModelDefinition, guid: str) -> str:
             "/* Model Exchange is offered; the nominal of each state. */",
             "#define MODEL_EXCHANGE 1",
             "static const double STATE_NOMINALS[N_X] = {"
-            + ", ".join(_c_double(_nominal(model.variable(model.state_variable(s)))) for s in model.states) + "};",
+            + ", ".join(c_double(_nominal(model.variable(model.state_variable(s)))) for s in model.states) + "};",
         ]
     lines += [
         "static const char *const STATE_NAMES[N_X] = {"
-        + ", ".join(_c_string(s) for s in model.states) + "};",
+        + ", ".join(c_string(s) for s in model.states) + "};",
         "",
         "#endif /* MODEL_CONFIG_H */",
         "",
@@ -564,7 +564,7 @@ def model_description_xml(model: ModelDefinition, guid: str, source_files: list[
     initial_unknowns = dict.fromkeys(outputs)
     attributes = (
         ' canGetAndSetFMUstate="true" canSerializeFMUstate="true" canNotUseMemoryManagementFunctions="false"'
-        # the hand-written models (fmu_plant.sampled) have no Jacobian to give
+        # the hand-written models (fmu_plant.handwritten) have no Jacobian to give
         + (' providesDirectionalDerivative="true"' if getattr(model, "provides_directional_derivative", True) else "")
     )
     sources = ["    <SourceFiles>", *[f"      <File name={quoteattr(f)}/>" for f in source_files], "    </SourceFiles>"]
@@ -665,5 +665,5 @@ def generate(model: ModelDefinition, source_dir: Path, provenance: Provenance) -
 
 
 def escape_html(text: str) -> str:
-    """HTML-escape ``text`` (shared by :mod:`fmu_plant.docs`)."""
+    """HTML-escape ``text`` (shared by :mod:`fmu_plant.documentation`)."""
     return escape(text)

@@ -93,7 +93,7 @@ class Limit:
 
 class VariableTable:
     """The variable table by role: what :class:`ModelDefinition` and the hand-written models
-    (:class:`fmu_plant.sampled.SampledModel`) both declare over their ``name`` and ``variables``."""
+    (:class:`fmu_plant.handwritten.HandWrittenModel`) both declare over their ``name`` and ``variables``."""
 
     name: str
     variables: tuple[Variable, ...]

@@ -4,7 +4,7 @@ For each golden scenario (its seed fixed), runs the golden itself and an ensembl
 start state differs in one last bit (one chamber's start pressure moved by one ulp up or down,
 each of the four chambers in turn: 8 members), and prints, per metric, the largest relative
 departure from the golden's value. The goldens compare metrics to a relative 1e-6
-(cosim.reports.golden.METRIC_RTOL): this table says how that tolerance compares with what one last
+(cosim.studies.golden.METRIC_RTOL): this table says how that tolerance compares with what one last
 bit does, scenario by scenario (docs/model.md §5.1). About 30 s per scenario on one core; ``--jobs 2``
 runs two at a time. ``--scenario NAME`` (repeatable) restricts it.
 """
@@ -22,7 +22,7 @@ sys.path.insert(0, str(ROOT))
 
 from cosim import scenario as sc  # noqa: E402
 from cosim.execution.run import run_scenario  # noqa: E402
-from cosim.reports import golden  # noqa: E402
+from cosim.studies import golden  # noqa: E402
 from fmu_plant.bench_model import P_START  # noqa: E402
 
 METRICS = ("energy", "mean_abs_error", "std_u", "mean_alpha")

@@ -47,7 +47,7 @@ def make_trace(out: Path, duration: float = DURATION, step: float = STEP, seed: 
     """Run the rest and the closed loop; write the noisy measured trace to ``out`` (CSV); return ``out``."""
     from cosim.execution.run import run_scenario
     from cosim.execution.slaves import DirectFMUSlave
-    from fmu_plant.build import build_all
+    from cosim.fmus import build_all
 
     data = sc.load(ROOT / "scenarios" / "paper" / "switching.yaml").resolved()
     data |= {"name": "calibration-truth", "duration": duration, "step": step,

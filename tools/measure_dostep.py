@@ -23,7 +23,7 @@ from pathlib import Path
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
 
-from fmu_plant import build_all
+from cosim.fmus import build_all
 
 H = 2e-4
 PAPER = {"flow_model": 1, "phi_scale": 1.15, "psi_scale": 0.95, "F_c": 50.0, "tau_valve": 1.5e-3, "u_db": 0.3}

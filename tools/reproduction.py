@@ -152,7 +152,7 @@ def _bands_table(rows: dict[str, dict[str, dict]]) -> list[str]:
 def main() -> None:
     import argparse
 
-    from fmu_plant.build import build_all
+    from cosim.fmus import build_all
 
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--duration", type=float, help="shorter runs for a quick look (the document uses 60 s)")

@@ -34,8 +34,6 @@ from __future__ import annotations
 import contextlib
 import numbers
 import reprlib
-import signal
-import threading
 import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -45,10 +43,10 @@ from typing import Literal, Protocol
 import numpy as np
 
 from controller.base import Controller, ControlOutput, Measurement, Reference
+from controller.reference import Chunks, as_chunks
 
-from . import stop_signals
 from .recorder import CHUNK
-from .reference import Chunks, as_chunks
+from .signals import StopSignals
 from .slaves import DOMAIN_PREFIX, FMI2_ERROR, Slave, SlaveError
 
 Order = Literal["gauss-seidel", "jacobi"]
@@ -92,60 +90,6 @@ def bad_output(out: object) -> str | None:
         if isinstance(value, bool) or not isinstance(value, numbers.Real):
             return f"TypeError: step() returned {name} = {reprlib.repr(value)}, not a number"
     return None
-
-
-class StopSignals:
-    """SIGINT and SIGTERM, handled alike while it is entered (in the main thread): the first
-    signal is noted in :attr:`signal`, for the run to stop at its next step and keep what it has.
-
-    Inside :meth:`raising`, a signal raises ``KeyboardInterrupt`` at once instead (once), for work
-    that can be dropped halfway, such as drawing figures. Elsewhere a thread does not handle
-    signals and :attr:`signal` stays ``None``.
-    """
-
-    def __init__(self) -> None:
-        self.signal: int | None = None
-        self._raise = False
-        self._previous: dict[int, object] = {}
-
-    @property
-    def name(self) -> str:
-        return signal.Signals(self.signal).name if self.signal is not None else ""
-
-    def _note(self, signum, _frame) -> None:
-        if self.signal is None:
-            self.signal = signum
-        if self._raise:
-            self._raise = False
-            raise KeyboardInterrupt
-
-    def __enter__(self) -> StopSignals:
-        if threading.current_thread() is threading.main_thread():
-            for sig in stop_signals():
-                self._previous[sig] = signal.signal(sig, self._note)
-        return self
-
-    def __exit__(self, *exc) -> None:
-        for sig, handler in self._previous.items():
-            signal.signal(sig, handler if handler is not None else signal.SIG_DFL)
-        self._previous.clear()
-
-    def raising(self) -> _Raising:
-        return _Raising(self)
-
-
-class _Raising:
-    def __init__(self, stop: StopSignals) -> None:
-        self._stop = stop
-
-    def __enter__(self) -> None:
-        self._stop._raise = True
-        if self._stop.signal is not None:  # it came before: stop now
-            self._stop._raise = False
-            raise KeyboardInterrupt
-
-    def __exit__(self, *exc) -> None:
-        self._stop._raise = False
 
 
 @dataclass
@@ -525,7 +469,7 @@ class Master:
     def _loop_native(self, n_steps, bus_list, plans, src, ctrl, observers, progress, stop) -> int:
         """The same macro steps as :meth:`_loop`, the slaves' part done by the C kernel.
 
-        :class:`~cosim.execution.native.Kernel` copies the sources onto the bus, gathers the inputs, calls
+        :class:`~cosim.execution.kernel.Kernel` copies the sources onto the bus, gathers the inputs, calls
         the FMUs in the same order with the same values, writes their outputs on the bus and
         records each row (bus at ``t_k``, then the inputs given). Observers receive the rows one
         chunk at a time through ``observe_rows(rows, n_bus)``.
@@ -536,7 +480,7 @@ class Master:
         each step: only the controller outputs wired to a slave (the command) go onto the C bus
         each step; the others are written into the recorded rows once per chunk.
         """
-        from .native import Kernel
+        from .kernel import Kernel
 
         h, t0 = self.step, self.start_time
         first = [self.signals.index(f"{s.name}.{s.outputs[0]}") for s in self.slaves]

@@ -30,7 +30,7 @@ from typing import Any
 
 import numpy as np
 
-from .reference import Chunks, as_chunks
+from controller.reference import Chunks, as_chunks
 
 #: The trace's columns, in file order (issue 4's interface).
 TRACE_COLUMNS = (

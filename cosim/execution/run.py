@@ -38,13 +38,14 @@ from typing import Any
 
 import numpy as np
 
+from controller import reference as refs
 from controller.base import Controller, ControlOutput
 
 from ..scenario import Scenario, ScenarioError
-from . import reference as refs
 from .files import atomic_write, make_ordinary, temp_name
-from .master import ControllerError, Interrupted, Master, StopSignals
+from .master import ControllerError, Interrupted, Master
 from .recorder import PAPER_PHASES, MetricSums, Recorder, TraceError
+from .signals import StopSignals
 from .slaves import DirectFMUSlave, FMUSlave, Slave, SlaveError
 
 BENCH_OUTPUTS = ("y", "v", "a", "p_P", "p_N", "p_P_load", "p_N_load", "F_ext")
@@ -121,7 +122,7 @@ def default_slaves(
     the baseline of the benchmark); both give bit-identical results. ``reuse``: slaves that keep
     their FMU instance from one run to the next (reset in between, see :class:`FMUSlave`).
     """
-    from fmu_plant.build import build_all
+    from cosim.fmus import build_all
 
     paths = build_all() if fmu_dir is None else {
         "ElectropneumaticBench": fmu_dir / "ElectropneumaticBench.fmu",

@@ -85,9 +85,9 @@ class Component:
 def controller_parameters(scenario: Scenario) -> dict[str, float | int]:
     """The ``SlidingModeController`` FMU's parameters for the scenario's controller: read from the
     Python controller the native run builds, so that both compute with the same numbers."""
+    from controller.compiled import MODE_CODES, POLICY_CODES, supports
+    from controller.fmus import NOMINAL_KEYS
     from controller.laws import Continuous
-    from controller.native import MODE_CODES, POLICY_CODES, supports
-    from fmu_plant.sampled import NOMINAL_KEYS
 
     from .run import make_controller
 
@@ -116,7 +116,7 @@ def scenario_components(scenario: Scenario, fmus: dict[str, Path]) -> tuple[list
     if scenario.reference.kind != "paper":
         raise SSPError(f"{scenario.name}: reference.kind: the SSP export has the paper's reference only "
                        f"(PaperReference.fmu), not {scenario.reference.kind!r}")
-    from fmu_plant.sampled import MEASURED, REFERENCE
+    from controller.fmus import MEASURED, REFERENCE
 
     load = scenario.load
     reference: dict[str, float | int] = {}
@@ -256,7 +256,7 @@ def export_ssp(scenario: Scenario, out: str | Path, fmus: dict[str, Path] | None
     ``integer_enumerations``: the FMUs in the archive declare their Enumeration parameters as
     Integers (:func:`enumerations_as_integers`), so that libcosim applies their bindings.
     """
-    from fmu_plant.build import build_all
+    from cosim.fmus import build_all
 
     out = Path(out)
     fmus = fmus or build_all()

@@ -185,7 +185,7 @@ class FigureData:
         return self.run, self.zoom
 
 
-def _save(fig, path: Path, fmt: str = "png") -> Path:
+def save_figure(fig, path: Path, fmt: str = "png") -> Path:
     """Write ``fig`` to ``path`` through a unique temporary file (a reader never sees half a figure)."""
     import matplotlib
 
@@ -372,7 +372,7 @@ def _single(data: FigureData, out: Path, fmt: str, name: str, key: str, what: st
     _panel(ax, data, key, fmt)
     _legend_for(fig, key)
     _titles(fig, what, data)
-    return _save(fig, out / f"{name}.{fmt}", fmt)
+    return save_figure(fig, out / f"{name}.{fmt}", fmt)
 
 
 def _zoom(data: FigureData, out: Path, fmt: str) -> Path:
@@ -387,7 +387,7 @@ def _zoom(data: FigureData, out: Path, fmt: str) -> Path:
     ax.set_ylabel("exponent α")
     ax.set_ylim(-0.05, 1.05)
     _titles(fig, f"Exponent α for {ZOOM[0]:g} s ≤ t ≤ {ZOOM[1]:g} s, every sample", data)
-    return _save(fig, out / f"fig6_alpha_zoom.{fmt}", fmt)
+    return save_figure(fig, out / f"fig6_alpha_zoom.{fmt}", fmt)
 
 
 def _overview(data: FigureData, out: Path, fmt: str) -> Path:
@@ -398,7 +398,7 @@ def _overview(data: FigureData, out: Path, fmt: str) -> Path:
     _legend(fig, [(_line(REFERENCE, ":"), "reference y_ref"),
                   (_line(MEASURED), "signal: mean per pixel column"), (_patch(MEASURED), "min to max")])
     _titles(fig, "Position, error, command" + (" and exponent α" if "alpha" in keys else ""), data)
-    return _save(fig, out / f"fig7_overview.{fmt}", fmt)
+    return save_figure(fig, out / f"fig7_overview.{fmt}", fmt)
 
 
 def _chambers(data: FigureData, out: Path, fmt: str) -> Path:
@@ -410,7 +410,7 @@ def _chambers(data: FigureData, out: Path, fmt: str) -> Path:
     _legend(fig, [(_line(MEASURED), "p_P: mean per pixel column"), (_line(SECOND), "p_N"),
                   (_patch("0.5"), "min to max")])
     _titles(fig, "Chamber pressures", data)
-    return _save(fig, out / f"chambers.{fmt}", fmt)
+    return save_figure(fig, out / f"chambers.{fmt}", fmt)
 
 
 #: The figures, by file name: what draws each.

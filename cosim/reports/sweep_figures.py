@@ -20,7 +20,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from .plots import DPI, IMPORT_THREAD, _save, fork_to_draw, import_matplotlib, stop_child
+from .plots import DPI, IMPORT_THREAD, fork_to_draw, import_matplotlib, save_figure, stop_child
 
 #: The metrics of a run that the sweep's table and figures show (``metrics.json``'s keys)
 METRICS = ("energy", "mean_abs_error", "std_u", "mean_alpha")
@@ -156,7 +156,7 @@ def pareto(data: SweepFigures, out: Path) -> Path:
     # below the axes, never on the points
     fig.legend(*ax.get_legend_handles_labels(), loc="lower center", bbox_to_anchor=(0.5, 0.0),
                ncol=LEGEND_COLUMNS, frameon=False, fontsize=8)
-    return _save(fig, out / "pareto.png")
+    return save_figure(fig, out / "pareto.png")
 
 
 def spread(data: SweepFigures, out: Path) -> Path:
@@ -183,7 +183,7 @@ def spread(data: SweepFigures, out: Path) -> Path:
         ax.set_title(METRIC_LABELS[key], fontsize=10, y=1.0)
         ax.grid(True, axis="y", which="both", alpha=0.3)
     fig.suptitle(f"{data.name}: spread of the metrics per base ({data.ok} runs ok)")
-    return _save(fig, out / "spread.png")
+    return save_figure(fig, out / "spread.png")
 
 
 

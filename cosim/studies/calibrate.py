@@ -55,10 +55,10 @@ from fmu_plant import physics as ph
 from .. import scenario as sc
 from ..execution.files import atomic_write, replacing
 from ..execution.run import OutputError, check_output_folder
-from ..reports import table
+from ..reports import calibration_figures, table
 from .calibrate_schema import Calibration, CalibrationError, checked_bench, load_calibration, read_trace
 from .cluster import ClusterError, Pool, fmu_folder, open_pool, run_batch
-from .sweep import _Progress
+from .sweep import Progress
 from .sweep_schema import nest
 
 #: Forward-difference step of the Jacobian, as a fraction of each parameter's bounds.
@@ -345,7 +345,7 @@ class Evaluations:
     point, counted against the budget; new ones go to ``submit`` (in order, results in order)."""
 
     def __init__(self, problem: dict[str, Any], folder: Path, budget: int,
-                 submit: Callable[[list[dict[str, float]]], list[dict[str, Any]]], bar: _Progress) -> None:
+                 submit: Callable[[list[dict[str, float]]], list[dict[str, Any]]], bar: Progress) -> None:
         self.problem, self.folder, self.budget, self.submit, self.bar = problem, folder, budget, submit, bar
         self.identity = _fingerprint(problem)
         self.bad = np.full(residual_count(problem), BAD_RESIDUAL)
@@ -579,7 +579,7 @@ def run_calibration(
     as for :func:`cosim.studies.sweep.run_sweep`: on a :func:`~cosim.studies.cluster.open_pool`, the
     workers sharing nothing with this process but Dask.
     """
-    from fmu_plant.build import build_all
+    from cosim.fmus import build_all
 
     path = Path(path)
     cal, _ = load_calibration(path)
@@ -593,7 +593,7 @@ def run_calibration(
         problem = metrics_problem(cal, path, built)
     check_output_folder(out)  # before any evaluation: a file there, a read-only disk (OutputError)
     space = _Space(cal)
-    bar = _Progress(cal.optimizer.evaluations, sys.stderr.isatty() if progress is None else progress,
+    bar = Progress(cal.optimizer.evaluations, sys.stderr.isatty() if progress is None else progress,
                     f"{cal.name} ({cal.optimizer.method})")
     wall0 = time.perf_counter()
     try:
@@ -618,7 +618,7 @@ def run_calibration(
 
 
 def _search(cal: Calibration, problem: dict[str, Any], out: Path, space: _Space,
-            submit: Callable[[list[dict[str, float]]], list[dict[str, Any]]], bar: _Progress,
+            submit: Callable[[list[dict[str, float]]], list[dict[str, Any]]], bar: Progress,
             wall0: float, workers: int) -> CalibrationResult:
     p = len(space.keys)
     budget = cal.optimizer.evaluations
@@ -687,92 +687,9 @@ def write_outputs(result: CalibrationResult, problem: dict[str, Any], out: Path)
         return files
     files.append(out / "calibrated.yaml")
     atomic_write(files[-1], calibrated_fragment(result))
-    files.append(_plot_fit(result, problem, out / "fit.png"))
-    files.append(_plot_convergence(result, out / "convergence.png"))
+    files.append(calibration_figures.fit(result, problem, out / "fit.png"))
+    files.append(calibration_figures.convergence(result, out / "convergence.png"))
     return files
-
-
-_UNITS = {"y": (1e3, "mm"), "F_ext": (1.0, "N")} | {c: (1e-5, "bar") for c in ("p_P", "p_N", "p_P_load", "p_N_load")}
-
-
-def _pyplot():
-    """pyplot on the Agg backend: the figures are files, never windows."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
-def _plot_fit(result: CalibrationResult, problem: dict[str, Any], path: Path) -> Path:
-    from ..reports.plots import _save
-
-    plt = _pyplot()
-
-    if problem["kind"] == "metrics":
-        goals = [(t["label"], key, goal, got[key])
-                 for t, got in zip(problem["targets"], result.details["metrics"], strict=True)
-                 for key, goal in t["metrics"].items()]
-        goals += [(r["label"], expression, r, value) for r in problem["relations"]
-                  for expression, value in zip(r["expressions"], result.details["relations"][r["label"]], strict=True)]
-        fig, axes = plt.subplots(len(goals), 1, figsize=(7.0, 1.0 + 0.9 * len(goals)), squeeze=False)
-        for ax, (label, key, goal, value) in zip(axes[:, 0], goals, strict=True):
-            if goal["band"] is not None:
-                lo, hi = goal["band"]
-                reach = abs(value - (lo if math.isfinite(lo) else hi)) + goal["unit"]  # a one-sided band, drawn
-                ax.axvspan(lo if math.isfinite(lo) else hi - reach, hi if math.isfinite(hi) else lo + reach,
-                           color="tab:green", alpha=0.3, label="band")
-            else:
-                ax.axvline(goal["target"], color="tab:green", lw=2, label="target")
-            ax.plot([value], [0], "o", color="tab:blue", label="calibrated")
-            ax.set_yticks([])
-            ax.set_title(f"{label}: {key}", fontsize=8)
-        axes[0, 0].legend(fontsize=7)
-        fig.tight_layout()
-        return _save(fig, path)
-    fit, n, h = problem["fit"], len(problem["u"]), problem["step"]
-    t = np.arange(1, n + 1) * h
-    fig, axes = plt.subplots(2, len(fit), figsize=(4.2 * len(fit), 5.5), sharex=True, squeeze=False)
-    for j, c in enumerate(fit):
-        factor, unit = _UNITS[c]
-        error = result.residuals[j * n:(j + 1) * n] * problem["spread"][c] * math.sqrt(n)
-        measured = problem["measured"][c]
-        axes[0, j].plot(t, measured * factor, lw=0.6, color="0.5", label="measured")
-        axes[0, j].plot(t, (measured + error) * factor, lw=0.9, color="tab:blue", label="simulated")
-        axes[0, j].set_ylabel(f"{c} ({unit})")
-        axes[0, j].set_title(f"{c}: rms error {result.details['rms'][c] * factor:.3g} {unit}", fontsize=9)
-        axes[1, j].plot(t, error * factor, lw=0.6, color="tab:red")
-        axes[1, j].set_ylabel(f"simulated - measured ({unit})")
-        axes[1, j].set_xlabel("time (s)")
-        for ax in axes[:, j]:
-            ax.grid(True, alpha=0.3)
-    axes[0, 0].legend(fontsize=8)
-    fig.suptitle(f"{result.calibration.name}: the bench at the calibrated values, open loop on the measured inputs")
-    fig.tight_layout()
-    return _save(fig, path)
-
-
-def _plot_convergence(result: CalibrationResult, path: Path) -> Path:
-    from ..reports.plots import _save
-
-    plt = _pyplot()
-
-    losses = np.array([np.nan if v is None else v for v in result.history], dtype=float)
-    index = np.arange(1, losses.size + 1)
-    fig, ax = plt.subplots(figsize=(7.0, 4.0))
-    ax.plot(index, losses, ".", ms=3, color="0.5", label="each evaluation")
-    ax.plot(index, np.fmin.accumulate(np.where(np.isnan(losses), np.inf, losses)), color="tab:blue",
-            label="best so far")
-    if np.nanmin(losses) > 0:
-        ax.set_yscale("log")
-    ax.set_xlabel("evaluation")
-    ax.set_ylabel("loss")
-    ax.set_title(f"{result.calibration.name}: {result.calibration.optimizer.method}, {result.status}")
-    ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    return _save(fig, path)
 
 
 def summary(result: CalibrationResult) -> str:

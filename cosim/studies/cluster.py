@@ -234,16 +234,16 @@ def probe(fmus: str | Path | None) -> str:
 
     FMUs installed by digest are content-addressed: a process that passed the probe for a digest
     answers at once the next time (a second sweep on a warm cluster), without loading them again."""
-    from controller.native import library as controller_library
+    from controller.compiled import library as controller_library
 
-    from ..execution.native import library
+    from ..execution.kernel import library
     from ..execution.slaves import DirectFMUSlave
 
     if isinstance(fmus, str) and fmus in _PROBED:
         return _PROBED[fmus]
     folder = fmu_folder(fmus)
     if folder is None:
-        from fmu_plant.build import build_all
+        from cosim.fmus import build_all
 
         folder = Path(build_all()[FMU_IDS[0]]).parent
     for name in FMU_IDS:
@@ -494,7 +494,7 @@ def open_pool(scheduler: str | None = None, workers: int | None = None, timeout:
     from distributed import Client
 
     if fmu_dir is None:
-        from fmu_plant.build import build_all
+        from cosim.fmus import build_all
 
         fmu_dir = Path(build_all()[FMU_IDS[0]]).parent
     bundle = FMUBundle.from_folder(fmu_dir)

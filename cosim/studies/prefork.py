@@ -39,8 +39,8 @@ PRELOAD = (
     "cosim.scenario",
     "cosim.execution.run",
     "cosim.execution.slaves",
-    "cosim.execution.native",
-    "controller.native",
+    "cosim.execution.kernel",
+    "controller.compiled",
     "cosim.studies.cluster",
 )
 #: the commands that may start a local cluster

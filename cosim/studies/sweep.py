@@ -247,7 +247,7 @@ def _reusable(metrics: dict[str, Any] | None, retry_failed: bool) -> bool:
     return metrics.get("status") == "ok" or (metrics.get("status") == "failed" and not retry_failed)
 
 
-class _Progress:
+class Progress:
     """tqdm bar of the runs (done, failed, left) on a terminal; silent otherwise."""
 
     def __init__(self, total: int, enabled: bool, label: str) -> None:
@@ -315,7 +315,7 @@ def run_sweep(
     FMUs are built here, once, into ``fmu_dir`` (default ``build/fmus``) and sent to the workers.
     Raises :class:`SweepError` for a bad file, an unreachable scheduler or one without workers.
     """
-    from fmu_plant.build import build_all
+    from cosim.fmus import build_all
 
     sweep, runs = plan(path)
     out = Path(out_dir) if out_dir is not None else Path("results") / "sweeps" / sweep.name
@@ -339,7 +339,7 @@ def run_sweep(
     skipped = len(results)
     fmus = build_all(fmu_dir) if fmu_dir is not None else build_all()
     fmu_folder = str(Path(fmus["ElectropneumaticBench"]).resolve().parent)
-    bar = _Progress(len(tasks), sys.stderr.isatty() if progress is None else progress, sweep.name)
+    bar = Progress(len(tasks), sys.stderr.isatty() if progress is None else progress, sweep.name)
     folders = {run.hash: folder for run, folder in tasks}
 
     def done(run: Run, result: dict[str, Any]) -> None:

@@ -9,7 +9,7 @@ import pytest
 
 from controller.base import Measurement, Reference
 from controller.laws import Linear, Twisting, homogeneous_omega
-from controller.nominal import BenchModel, nominal_model, nominal_parameters
+from controller.nominal import NominalModel, nominal_model, nominal_parameters
 from controller.sensing import Sensing
 from controller.sliding import SlidingModeController
 from fmu_plant import physics
@@ -82,16 +82,16 @@ def test_psi_branch_selection() -> None:
 
 
 def test_true_model_uses_the_bench_flow_model_and_scales() -> None:
-    iso = BenchModel({"flow_model": "iso6358", "psi_scale": 0.95, "phi_scale": 1.15, "T": 303.0})
+    iso = NominalModel({"flow_model": "iso6358", "psi_scale": 0.95, "phi_scale": 1.15, "T": 303.0})
     _, plus, minus = physics.flow_terms_iso(4e5, 303.0, P["C_max"], P["C_leak"], P["u_max"])
     gain = P["S"] * P["k"] * P["r"] * 303.0 / P["M"]
     assert iso.Phi(0.0, 4e5, 4e5, 1.0) == pytest.approx(0.95 * gain * (plus + minus) / P["V0"], rel=1e-12)
-    poly_scaled = BenchModel({**nominal_parameters(), "psi_scale": 0.9})
+    poly_scaled = NominalModel({**nominal_parameters(), "psi_scale": 0.9})
     assert poly_scaled.Phi(0.01, 3e5, 5e5, -1.0) == pytest.approx(
         0.9 * nominal_model().Phi(0.01, 3e5, 5e5, -1.0)
     )
     with pytest.raises(ValueError, match="flow_model"):
-        BenchModel({"flow_model": "isentropic"})
+        NominalModel({"flow_model": "isentropic"})
 
 
 # --- the controller's per-sample path ----------------------------------------------------------

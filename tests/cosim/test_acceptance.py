@@ -13,7 +13,8 @@ import math
 
 import pytest
 
-from cosim.reports import golden, table
+from cosim.reports import table
+from cosim.studies import golden
 
 
 def golden_metrics() -> dict[str, dict]:

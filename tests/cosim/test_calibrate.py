@@ -182,8 +182,8 @@ def _recovered(path: Path) -> dict:
 @pytest.mark.fmu
 def test_a_failing_point_is_a_bad_point_not_a_crash(synthetic):
     cal, _ = load_calibration(write_synthetic(synthetic))
+    from cosim.fmus import build_all
     from cosim.studies.calibrate_schema import read_trace
-    from fmu_plant.build import build_all
 
     fmu_dir = str(Path(build_all()["ElectropneumaticBench"]).parent)
     problem = cb.trace_problem(cal, read_trace(synthetic / "trace.csv", cal.fit), "trace.csv", fmu_dir)
@@ -407,7 +407,7 @@ def test_a_relative_parameter_is_its_factor_times_its_expression(tmp_path):
 
 
 def _fmu_dir() -> str:
-    from fmu_plant.build import build_all
+    from cosim.fmus import build_all
 
     return str(Path(build_all()["ElectropneumaticBench"]).parent)
 

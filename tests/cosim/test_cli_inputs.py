@@ -214,16 +214,17 @@ def test_build_fmu_force_does_not_say_cached(tmp_path, monkeypatch):
             records.append(record.getMessage())
 
     monkeypatch.setattr(build, "find_compiler", lambda: "cc")
-    monkeypatch.setattr(build, "content_hash", lambda model_id, cc: "digest")
-    monkeypatch.setattr(build, "_build_in", lambda model_id, cc, work, fmu: fmu.write_bytes(b"fmu"))
+    monkeypatch.setattr(build, "content_hash", lambda recipe, cc: "digest")
+    monkeypatch.setattr(build, "_build_in", lambda recipe, cc, work, fmu: fmu.write_bytes(b"fmu"))
+    fake = build.Recipe("Fake", lambda: None)
     handler = Keep()
     build.log.addHandler(handler)
     old_level = build.log.level
     build.log.setLevel(logging.INFO)
     try:
-        build.build_fmu("Fake", tmp_path)
-        build.build_fmu("Fake", tmp_path)  # cached: silent
-        build.build_fmu("Fake", tmp_path, force=True)
+        build.build_fmu(fake, tmp_path)
+        build.build_fmu(fake, tmp_path)  # cached: silent
+        build.build_fmu(fake, tmp_path, force=True)
     finally:
         build.log.removeHandler(handler)
         build.log.setLevel(old_level)

@@ -223,8 +223,8 @@ def _local_workers(folder: str, prestart: bool) -> dict:
     metrics against the same runs in this process (run in a new interpreter)."""
     import psutil
 
+    from cosim.fmus import build_all
     from cosim.studies import prefork
-    from fmu_plant.build import build_all
 
     started = prefork.start(["sweep", "s.yaml", "--workers", "2"]) if prestart else False
     fmus = Path(build_all()["ElectropneumaticBench"]).parent
@@ -340,7 +340,7 @@ def test_run_batch_refuses_an_unknown_want():
 
 @pytest.fixture(scope="module")
 def fmu_dir() -> Path:
-    from fmu_plant.build import build_all
+    from cosim.fmus import build_all
 
     return Path(build_all()["ElectropneumaticBench"]).resolve().parent
 

@@ -1,6 +1,6 @@
 """Golden traces of the shipped paper scenarios: band comparison per signal, metrics, determinism.
 
-Regenerate with ``python -m cosim.reports.golden --regen`` after a reviewed change of behaviour.
+Regenerate with ``python -m cosim.studies.golden --regen`` after a reviewed change of behaviour.
 """
 
 from __future__ import annotations
@@ -11,7 +11,7 @@ import pytest
 from cosim import scenario as sc
 from cosim.execution.recorder import TRACE_COLUMNS
 from cosim.execution.run import run_scenario
-from cosim.reports import golden
+from cosim.studies import golden
 
 pytestmark = pytest.mark.fmu
 
@@ -22,7 +22,7 @@ SCENARIOS = golden.golden_scenarios()
 def test_run_matches_its_golden_trace(path):
     s = golden.golden_variant(path)
     folder = golden.GOLDEN_DIR / s.name
-    assert (folder / "trace.csv").exists(), f"no golden for {s.name}: run python -m cosim.reports.golden --regen"
+    assert (folder / "trace.csv").exists(), f"no golden for {s.name}: run python -m cosim.studies.golden --regen"
     result = run_scenario(s, None)
     assert result.ok, result.error
     problems = golden.compare(result.trace, result.metrics, folder)

@@ -10,7 +10,8 @@ import pytest
 from cosim import scenario as sc
 from cosim.execution.recorder import PAPER_PHASES, MetricSums
 from cosim.execution.run import run_scenario
-from cosim.reports import golden, table
+from cosim.reports import table
+from cosim.studies import golden
 
 from .mock import CountingPID, PDController, mock_bench
 

@@ -15,8 +15,9 @@ import numpy as np
 import pytest
 
 from cosim import scenario as sc
-from cosim.reports import golden, plots
+from cosim.reports import plots
 from cosim.reports.plots import Envelope, FigureData
+from cosim.studies import golden
 
 from . import forks as fork_checks
 from .forks import counting_forks, reaped

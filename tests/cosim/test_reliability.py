@@ -231,7 +231,7 @@ def test_a_run_started_with_sigint_ignored_keeps_ignoring_it_while_it_runs(tmp_p
 
 
 def test_the_cli_and_the_run_leave_an_ignored_sigint_ignored():
-    from cosim.execution.master import StopSignals
+    from cosim.execution.signals import StopSignals
 
     previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:

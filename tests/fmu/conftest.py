@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from fmu_plant import build_all
+from cosim.fmus import build_all
 
 ROOT = Path(__file__).resolve().parents[2]
 INSTALL_SCRIPT = ROOT / "tools" / "install-system-deps.sh"

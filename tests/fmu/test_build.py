@@ -13,6 +13,7 @@ import pytest
 from fmpy import read_model_description, simulate_fmu
 from fmpy.validation import validate_fmu
 
+from cosim.fmus import RECIPES, build_all
 from fmu_plant import build
 from fmu_plant.__main__ import main as cli_main
 
@@ -74,9 +75,9 @@ def test_bench_documents_polynomial_and_constants(bench_fmu):
 
 def test_cache_reuses_and_build_is_reproducible(fmus, tmp_path):
     stamp_before = {n: p.stat().st_mtime_ns for n, p in fmus.items()}
-    again = build.build_all(fmus["LoadForcePID"].parent)
+    again = build_all(fmus["LoadForcePID"].parent)
     assert {n: p.stat().st_mtime_ns for n, p in again.items()} == stamp_before
-    fresh = build.build_all(tmp_path / "a", force=True)
+    fresh = build_all(tmp_path / "a", force=True)
     for name, path in fresh.items():
         assert path.read_bytes() == fmus[name].read_bytes(), f"{name}: the same sources gave different bytes"
 
@@ -84,7 +85,7 @@ def test_cache_reuses_and_build_is_reproducible(fmus, tmp_path):
 GENERATION = """
 import json, sys, tempfile
 from pathlib import Path
-from fmu_plant import build, codegen, docs, sampled
+from fmu_plant import build, codegen, documentation, handwritten
 
 def project_modules():  # the checkout's own, not those of a virtual environment inside it (.venv)
     files = (Path(m.__file__).resolve() for m in list(sys.modules.values()) if getattr(m, "__file__", None))
@@ -93,16 +94,20 @@ def project_modules():  # the checkout's own, not those of a virtual environment
             if f.is_relative_to(build.CHECKOUT) and not f.is_relative_to(env)}
 
 seen = {}
-for model_id in [*build.MODELS, *build.SAMPLED_MODELS]:  # modules pile up: each model is charged for more
+def recipes():  # fmu_plant's own first, before the layer above is imported
+    yield from build.RECIPES.items()
+    from controller import fmus
+    yield from fmus.RECIPES.items()
+
+for model_id, recipe in recipes():  # modules pile up: each model is charged for more
     with tempfile.TemporaryDirectory() as tmp:
         sources = Path(tmp) / "sources"
-        if model_id in build.SAMPLED_MODELS:
-            model = build.SAMPLED_MODELS[model_id]()
-            sampled.generate(model, sources, build.provenance(model_id))
+        model = recipe.model()
+        if recipe.handwritten:
+            handwritten.generate(model, sources, build.provenance(recipe))
         else:
-            model = build.MODELS[model_id]()
-            codegen.generate(model, sources, build.provenance(model_id))
-        docs.documentation_html(model)
+            codegen.generate(model, sources, build.provenance(recipe))
+        documentation.documentation_html(model)
         seen[model_id] = sorted(project_modules())
 print(json.dumps(seen))
 """
@@ -116,20 +121,20 @@ def test_the_cache_key_covers_every_module_a_build_runs_and_every_file_it_ships(
     imported = json.loads(proc.stdout)
     assert "controller/sliding.py" in imported["SlidingModeController"]  # its docstring is in the documentation
     for model_id, modules in imported.items():
-        keyed = {f.relative_to(build.CHECKOUT).as_posix() for f in build.source_files(model_id)
+        keyed = {f.relative_to(build.CHECKOUT).as_posix() for f in build.source_files(RECIPES[model_id])
                  if f.is_relative_to(build.CHECKOUT)}
         assert set(modules) <= keyed, (model_id, set(modules) - keyed)
         with zipfile.ZipFile(fmus[model_id]) as zf:  # every C file and header shipped is keyed or generated
             shipped = {Path(n).name for n in zf.namelist() if n.startswith("sources/")}
         generated = {"model_config.h", f"{model_id}_equations.c", f"{model_id}_equations.h"}
-        assert shipped - generated <= {f.name for f in build.source_files(model_id)}, model_id
+        assert shipped - generated <= {f.name for f in build.source_files(RECIPES[model_id])}, model_id
 
 
 def test_a_change_of_any_input_of_the_build_gives_a_new_key(monkeypatch, tmp_path):
     monkeypatch.setenv("SOURCE_DATE_EPOCH", "1000")  # the date aside: the key must see the change itself
     cc = build.find_compiler()
-    for model_id in [*build.MODELS, *build.SAMPLED_MODELS]:
-        real = build.source_files(model_id)
+    for model_id, recipe in RECIPES.items():
+        real = build.source_files(recipe)
         copies = [tmp_path / model_id / (f.relative_to(build.CHECKOUT) if f.is_relative_to(build.CHECKOUT)
                                          else Path("fmpy") / f.name) for f in real]
         for f, copy in zip(real, copies):
@@ -139,17 +144,17 @@ def test_a_change_of_any_input_of_the_build_gives_a_new_key(monkeypatch, tmp_pat
             m.setattr(build, "source_files", lambda _model_id, files=copies: files)
             m.setattr(build, "compiler_version", lambda _cc: "cc 1.0")
             m.setattr(build, "CHECKOUT", tmp_path / model_id)
-            base = build.content_hash(model_id, cc)
+            base = build.content_hash(recipe, cc)
             keys = {base}
             for copy in copies:  # a comment or a docstring is a change as much as code
                 original = copy.read_bytes()
                 copy.write_bytes(original + b"\n")
-                keys.add(build.content_hash(model_id, cc))
+                keys.add(build.content_hash(recipe, cc))
                 copy.write_bytes(original)
             assert len(keys) == len(copies) + 1, model_id
-            assert build.content_hash(model_id, cc) == base
-    base = build.content_hash("SlidingModeController", cc)
-    changed = {"cc": build.content_hash("SlidingModeController", f"{cc} -m64")}
+            assert build.content_hash(recipe, cc) == base
+    base = build.content_hash(RECIPES["SlidingModeController"], cc)
+    changed = {"cc": build.content_hash(RECIPES["SlidingModeController"], f"{cc} -m64")}
     for what, target, name, value in [
         ("flags", build, "COMMON_FLAGS", (*build.COMMON_FLAGS, "-g")),
         ("python", build.platform, "python_version", lambda: "3.99.0"),
@@ -158,7 +163,7 @@ def test_a_change_of_any_input_of_the_build_gives_a_new_key(monkeypatch, tmp_pat
     ]:
         with monkeypatch.context() as m:
             m.setattr(target, name, value)
-            changed[what] = build.content_hash("SlidingModeController", cc)
+            changed[what] = build.content_hash(RECIPES["SlidingModeController"], cc)
     assert base not in changed.values() and len(set(changed.values())) == len(changed), changed
 
 
@@ -266,7 +271,7 @@ def test_documentation_is_html_without_raw_rest(fmus, name):
 def test_rst_markup_errors_fail_the_build():
     from docutils.utils import SystemMessage
 
-    from fmu_plant.docs import rst_to_html
+    from fmu_plant.documentation import rst_to_html
 
     assert rst_to_html(":func:`edge_flow`") == '<p><span class="func docutils literal">edge_flow</span></p>\n'
     with pytest.raises(SystemMessage):
@@ -289,13 +294,13 @@ def test_model_description_says_version_author_license_date_and_display_units(fm
 
 def test_generation_date_follows_source_date_epoch(monkeypatch):
     monkeypatch.setenv("SOURCE_DATE_EPOCH", "1000")
-    assert build.provenance("LoadForcePID").generation_date == "1970-01-01T00:16:40Z"
+    assert build.provenance(RECIPES["LoadForcePID"]).generation_date == "1970-01-01T00:16:40Z"
     monkeypatch.delenv("SOURCE_DATE_EPOCH")
-    newest = max(int(f.stat().st_mtime) for f in build.source_files("LoadForcePID"))
+    newest = max(int(f.stat().st_mtime) for f in build.source_files(RECIPES["LoadForcePID"]))
     from datetime import UTC, datetime
 
     expected = datetime.fromtimestamp(newest, UTC).strftime("%Y-%m-%dT%H:%M:%SZ")
-    assert build.provenance("LoadForcePID").generation_date == expected
+    assert build.provenance(RECIPES["LoadForcePID"]).generation_date == expected
 
 
 @pytest.mark.parametrize("name", ["ElectropneumaticBench", "LoadForcePID"])

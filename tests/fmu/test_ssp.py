@@ -22,12 +22,12 @@ import numpy as np
 import pytest
 from fmpy.fmi1 import FMICallException
 
+from controller import reference as refs
+from controller.fmus import MEASURED, REFERENCE
 from cosim import scenario as sc
-from cosim.execution import reference as refs
 from cosim.execution import ssp
 from cosim.execution.run import run_scenario
 from cosim.execution.ssp import SSPError, export_ssp, run_ssp
-from fmu_plant.sampled import MEASURED, REFERENCE
 
 from .fmi import Instance
 

@@ -33,7 +33,7 @@ try:
 except ImportError:  # NumPy 1.x
     from numpy.core._multiarray_umath import __cpu_dispatch__, __cpu_features__
 
-from cosim.reports import golden
+from cosim.studies import golden
 from fmu_plant.build import find_compiler
 
 pytestmark = [pytest.mark.fmu, pytest.mark.slow]
@@ -49,7 +49,7 @@ SCRIPT = textwrap.dedent(
     import numpy as np
     from cosim import scenario as sc
     from cosim.execution.run import run_scenario
-    from cosim.reports import golden
+    from cosim.studies import golden
 
     out = {}
     for path in golden.golden_scenarios():
@@ -131,8 +131,8 @@ def test_goldens_are_the_same_bits_under_another_libm(shim, tmp_path):
 def test_the_portable_functions_do_not_call_the_c_library(tmp_path):
     """Every FMU's and library's C reaches no transcendental function of the C library: the
     generated equations call the portable twins (fmu_plant.codegen.portable_calls)."""
+    from cosim.fmus import build_all
     from fmu_plant import codegen
-    from fmu_plant.build import build_all
 
     fmus = build_all()
     root = fmus["ElectropneumaticBench"].parent / "ElectropneumaticBench" / "fmu" / "sources"

@@ -1,6 +1,6 @@
 """Golden traces: the shipped paper scenarios' traces, produced by the code and compared in bands.
 
-``python -m cosim.reports.golden --regen`` runs every shipped paper scenario and writes
+``python -m cosim.studies.golden --regen`` runs every shipped paper scenario and writes
 ``tests/golden/<scenario>/trace.csv`` and ``metrics.json``; the diff is reviewed, never edited by
 hand. :func:`compare` checks a fresh run against them, signal by signal, inside a tolerance band
 widened around steep changes (FMPy's ``validate_signal``), and the metrics to a relative tolerance.
@@ -142,7 +142,7 @@ def regenerate(out: Path = GOLDEN_DIR) -> list[Path]:
         shutil.rmtree(tmp, ignore_errors=True)
         result = run_scenario(s, tmp)
         if not result.ok:
-            raise SystemExit(f"cosim.reports.golden: {s.name} failed: {result.error}")
+            raise SystemExit(f"cosim.studies.golden: {s.name} failed: {result.error}")
         keep = {k: result.metrics[k] for k in ("energy", "mean_abs_error", "max_abs_error", "std_u",
                                                "mean_u", "mean_alpha", "steps", "status", "order", "by_phase")
                 if k in result.metrics}
@@ -157,7 +157,7 @@ def regenerate(out: Path = GOLDEN_DIR) -> list[Path]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m cosim.reports.golden", description=__doc__,
+    p = argparse.ArgumentParser(prog="python -m cosim.studies.golden", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--regen", action="store_true", help="rerun the scenarios and rewrite tests/golden/")
     p.add_argument("--out", default=str(GOLDEN_DIR), help="golden folder (default: tests/golden)")

@@ -35,7 +35,27 @@ if threading.current_thread() is threading.main_thread():
 if os.environ.get("COSIM_TEST_HOLD") == "import":  # test hook, see cosim.execution.run.HOLD_ENV
     print("cosim: test hold at import", file=sys.stderr, flush=True)
     time.sleep(60)
-from . import scenario as sc  # noqa: E402 - loaded under the handler above
+# Loaded under the handler above (hence the noqa: E402). Every module of the project a command uses is
+# imported here but two: cosim.studies.sweep and cosim.studies.calibrate load Dask's distributed
+# (about 0.25 s measured with time.perf_counter after the rest, on this project's 2-core machine),
+# which only `cosim sweep`, `cosim calibrate` and `cosim validate SWEEP` need: they import them.
+from controller.compiled import library as controller_library  # noqa: E402
+from fmu_plant.build import BuildError, log  # noqa: E402
+
+from . import scenario as sc  # noqa: E402
+from .execution.kernel import library as kernel_library  # noqa: E402
+from .execution.run import (  # noqa: E402
+    NotAFolderError,
+    OutputError,
+    check_output_folder,
+    make_controller,
+    run_scenario,
+)
+from .execution.ssp import SSPError, export_ssp, run_ssp  # noqa: E402
+from .fmus import build_all  # noqa: E402
+from .reports import table  # noqa: E402
+from .studies import sweep_schema  # noqa: E402
+from .studies.calibrate_schema import load_calibration, read_trace  # noqa: E402
 
 for _sig, _handler in _STARTING.items():
     signal.signal(_sig, _handler)
@@ -136,8 +156,6 @@ def _exit_code(result) -> int:
 @contextlib.contextmanager
 def _output_errors(prefix: str = "cosim: ") -> Iterator[None]:
     """An output folder that cannot take the results, or is in use: one line, exit 1."""
-    from .execution.run import OutputError
-
     try:
         yield
     except OutputError as exc:
@@ -145,8 +163,6 @@ def _output_errors(prefix: str = "cosim: ") -> Iterator[None]:
 
 
 def _check_out(out: Path) -> None:
-    from .execution.run import check_output_folder
-
     with _output_errors("cosim: --out "):
         check_output_folder(out)
 
@@ -186,8 +202,6 @@ def _show_builds() -> None:
     once per process; a cached build prints nothing."""
     import logging
 
-    from fmu_plant.build import log
-
     if not log.handlers:
         handler = logging.StreamHandler(sys.stderr)
         handler.setFormatter(logging.Formatter("cosim: %(message)s"))
@@ -197,15 +211,9 @@ def _show_builds() -> None:
 
 
 def _build_fmus(force: bool = False) -> dict[str, Path]:
-    from cosim.fmus import build_all
-    from fmu_plant.build import BuildError
-
     _show_builds()
     try:
         paths = build_all(force=force)
-        from controller.compiled import library as controller_library
-        from cosim.execution.kernel import library as kernel_library
-
         kernel_library()  # compiled here rather than inside the first run's timing
         controller_library()
         return paths
@@ -214,8 +222,6 @@ def _build_fmus(force: bool = False) -> dict[str, Path]:
 
 
 def cmd_run_ssp(args: argparse.Namespace) -> int:
-    from .execution.ssp import SSPError, run_ssp
-
     out = Path(args.out) if args.out else Path("results") / Path(args.scenario).stem
     for name in ("duration", "step"):
         value = getattr(args, name)
@@ -237,8 +243,6 @@ def cmd_run_ssp(args: argparse.Namespace) -> int:
 
 
 def cmd_export_ssp(args: argparse.Namespace) -> int:
-    from .execution.ssp import SSPError, export_ssp
-
     scenario, _ = _load(args.scenario)
     paths = _build_fmus()
     try:
@@ -251,8 +255,6 @@ def cmd_export_ssp(args: argparse.Namespace) -> int:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from .execution.run import run_scenario
-
     if args.scenario and args.scenario.endswith(".ssp"):
         return cmd_run_ssp(args)
     if args.step is not None or args.order is not None or args.exchange_in_initialization or args.nanosecond_grid:
@@ -280,9 +282,6 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 
 def cmd_table(args: argparse.Namespace) -> int:
-    from .execution.run import run_scenario
-    from .reports import table
-
     folder = Path(args.scenarios)
     prefix = "nominal-" if args.nominal else ""
     out = Path(args.out)
@@ -349,8 +348,6 @@ def _copy_fmus(paths: dict[str, Path], out: Path) -> dict[str, Path]:
 def cmd_build(args: argparse.Namespace) -> int:
     out = Path(args.out) if args.out else None
     if out is not None:  # checked before the build, which takes half a minute the first time
-        from .execution.run import NotAFolderError, OutputError, check_output_folder
-
         try:
             check_output_folder(out)
         except NotAFolderError as exc:
@@ -378,22 +375,18 @@ def _kind(path: Path) -> str:
 def _validate_yaml(path: Path) -> int:
     kind = _kind(path)
     if kind == "calibration":
-        from .studies.calibrate_schema import load_calibration, read_trace
-
         cal, _ = load_calibration(path)
         if cal.trace is not None:
             read_trace(path.parent / cal.trace, list(cal.fit))
         print(f"{path}: a valid calibration, {len(cal.parameters)} parameters "
               f"({'trace' if cal.trace is not None else 'metrics'} mode)")
     elif kind == "sweep":
-        from .studies.sweep import plan
+        from .studies.sweep import plan  # deferred: Dask, see the imports above
 
         sweep, runs = plan(path)
         print(f"{path}: a valid sweep, {len(runs)} runs of {', '.join(sweep.bases)}")
     else:
         scenario = sc.load(path)
-        from .execution.run import make_controller
-
         make_controller(scenario)  # a user class: imported and built, as the run will
         print(f"{path}: a valid scenario, {scenario.n_steps} steps of {scenario.step:g} s "
               f"({scenario.controller.type} controller)")
@@ -421,8 +414,6 @@ def cmd_validate(args: argparse.Namespace) -> int:
 
 
 def cmd_list(args: argparse.Namespace) -> int:
-    from .studies import sweep_schema
-
     root = sc.SCENARIO_ROOT.parent
     print(f"{'scenario':<42} {'controller':<11} description")
     for path in sc.shipped():
@@ -443,9 +434,7 @@ def cmd_list(args: argparse.Namespace) -> int:
 
 def cmd_schema(args: argparse.Namespace) -> int:
     if args.kind == "sweep":
-        from .studies.sweep_schema import json_schema
-
-        print(json_schema())
+        print(sweep_schema.json_schema())
     else:
         print(sc.json_schema())
     return EXIT_OK
@@ -471,9 +460,8 @@ def _add_dask_options(p: argparse.ArgumentParser) -> None:
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
-    from fmu_plant.build import BuildError
 
-    from .studies.sweep import run_sweep, summary
+    from .studies.sweep import run_sweep, summary  # deferred: Dask, see the imports above
 
     _check_dask_options(args)
     try:
@@ -494,9 +482,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def cmd_calibrate(args: argparse.Namespace) -> int:
-    from fmu_plant.build import BuildError
-
-    from .studies.calibrate import run_calibration, summary
+    from .studies.calibrate import run_calibration, summary  # deferred: Dask, see the imports above
 
     _check_dask_options(args)
     try:

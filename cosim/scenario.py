@@ -31,6 +31,7 @@ from typing import Annotated, Any, Literal
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
+from controller.factory import CONTROLLER_DEFAULTS, EPS_DEFAULTS, load_user_class
 from fmu_plant import bench_model, pid_model
 from fmu_plant import physics as ph
 from fmu_plant.model import Variable
@@ -295,8 +296,6 @@ class ControllerConfig(_Strict):
         if value not in PAPER_LAWS and ":" not in value:
             raise ValueError(f"must be {', '.join(PAPER_LAWS)} or 'package.module:ClassName' (got {value!r})")
         if value not in PAPER_LAWS:  # imported now, so that a failure names this key's line
-            from controller.factory import load_user_class
-
             load_user_class(value)
         return value
 
@@ -407,8 +406,6 @@ class Scenario(_Strict):
 
     def resolved(self) -> dict[str, Any]:
         """The scenario as plain data with every default filled in and no ``extends``."""
-        from controller.factory import CONTROLLER_DEFAULTS, EPS_DEFAULTS
-
         data = self.model_dump(mode="json")
         data.pop("extends", None)
         ctrl = data["controller"]

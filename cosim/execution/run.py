@@ -332,9 +332,9 @@ def _run(scenario: Scenario, out: Path | None, stop: StopSignals, *, slaves, con
     draw = plots if plots is not None else scenario.output.plots
     figures = None
     if draw and out is not None:
-        from ..reports.plots import FigureData
+        from ..reports import drawing
 
-        figures = FigureData.for_scenario(scenario)
+        figures = drawing.figure_data(scenario)
     else:
         from ..reports import drawing
 

@@ -41,6 +41,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+# This module is imported by the ``cosim`` command before anything heavy, so that it can fork the
+# drawing process early: its imports of plots and sweep_figures (NumPy, about 0.13 s cold on this
+# project's machine, python -X importtime) wait until a figure is asked for.
 if TYPE_CHECKING:
     from .plots import FigureData
     from .sweep_figures import SweepFigures
@@ -158,16 +161,28 @@ def running() -> bool:
     return _DRAWER is not None
 
 
+def figure_data(scenario) -> FigureData:
+    """The reducers a run of ``scenario`` fills for its figures
+    (:meth:`cosim.reports.plots.FigureData.for_scenario`); with no drawing process waiting,
+    matplotlib starts loading now on a thread (:func:`cosim.reports.plots.import_matplotlib_meanwhile`),
+    while the run steps."""
+    from .plots import FigureData, import_matplotlib_meanwhile  # deferred: see the imports above
+
+    if not running():  # a drawing process imports it in its own
+        import_matplotlib_meanwhile()
+    return FigureData.for_scenario(scenario)
+
+
 def draw(data: FigureData, out: Path, fmt: str) -> list[Path]:
     """The run's figures drawn into ``out``: by the drawing process if one waits, else here."""
-    from .plots import FIGURES, paper_figures
+    from .plots import FIGURES, paper_figures  # deferred: see the imports above
 
     return _ask(("run", data, str(out), fmt), out, FIGURES, lambda: paper_figures(data, out, fmt))
 
 
 def draw_sweep(data: SweepFigures, out: Path) -> list[Path]:
     """A sweep's figures drawn into ``out``: by the drawing process if one waits, else here."""
-    from .sweep_figures import NAMES, write
+    from .sweep_figures import NAMES, write  # deferred: see the imports above
 
     return _ask(("sweep", data, str(out)), out, NAMES, lambda: write(data, out))
 
@@ -213,7 +228,7 @@ def _serve(command: str, receive: int, send: int) -> None:
         signal.signal(signal.SIGINT, signal.SIG_IGN)
         signal.signal(signal.SIGTERM, signal.SIG_DFL)
         os.setpgid(0, 0)  # the run stops it and the child it forks together
-        from . import plots, sweep_figures
+        from . import plots, sweep_figures  # deferred: see the imports above
 
         plots.import_matplotlib()
         if command == "run":

@@ -34,6 +34,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from ..execution.files import replacing
+
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
@@ -166,10 +168,6 @@ class FigureData:
         n, step = scenario.n_steps, scenario.step
         kind = scenario.controller.type
         k0, k1 = _window(*ZOOM, step, n)
-        from . import drawing
-
-        if not drawing.running():  # a drawing process imports it in its own (cosim.reports.drawing)
-            import_matplotlib_meanwhile()
         return cls(
             title=LAW_NAMES.get(kind, f"controller {kind}"),
             scenario=scenario.name,
@@ -188,8 +186,6 @@ class FigureData:
 def save_figure(fig, path: Path, fmt: str = "png") -> Path:
     """Write ``fig`` to ``path`` through a unique temporary file (a reader never sees half a figure)."""
     import matplotlib
-
-    from ..execution.files import replacing
 
     # zlib's fastest level: a quarter less time encoding than the default (6), files about 12 % larger
     options = {"pil_kwargs": {"compress_level": 1}} if fmt == "png" else {}

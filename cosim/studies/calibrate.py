@@ -55,6 +55,8 @@ from fmu_plant import physics as ph
 from .. import scenario as sc
 from ..execution.files import atomic_write, replacing
 from ..execution.run import OutputError, check_output_folder
+from ..execution.slaves import DirectFMUSlave
+from ..fmus import build_all
 from ..reports import calibration_figures, table
 from .calibrate_schema import Calibration, CalibrationError, checked_bench, load_calibration, read_trace
 from .cluster import ClusterError, Pool, fmu_folder, open_pool, run_batch
@@ -229,8 +231,6 @@ _BENCHES: dict[tuple[str, tuple[str, ...]], Any] = {}
 
 
 def _bench(fmus: str, outputs: tuple[str, ...]) -> Any:
-    from ..execution.slaves import DirectFMUSlave
-
     key = (str(fmu_folder(fmus) / "ElectropneumaticBench.fmu"), outputs)
     if key not in _BENCHES:
         _BENCHES[key] = DirectFMUSlave(key[0], "bench", inputs=("u", "u_load"), outputs=outputs, reuse=True)
@@ -579,8 +579,6 @@ def run_calibration(
     as for :func:`cosim.studies.sweep.run_sweep`: on a :func:`~cosim.studies.cluster.open_pool`, the
     workers sharing nothing with this process but Dask.
     """
-    from cosim.fmus import build_all
-
     path = Path(path)
     cal, _ = load_calibration(path)
     columns = read_trace(path.parent / cal.trace, list(cal.fit)) if cal.trace is not None else None

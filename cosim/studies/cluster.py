@@ -47,6 +47,7 @@ from __future__ import annotations
 
 import contextlib
 import hashlib
+import json
 import math
 import os
 import socket
@@ -58,7 +59,17 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import yaml
 from distributed.diagnostics.plugin import WorkerPlugin
+
+from controller.compiled import library as controller_library
+
+from .. import scenario as sc
+from ..execution.kernel import library
+from ..execution.run import default_slaves, folder_files, run_scenario
+from ..execution.slaves import DirectFMUSlave
+from ..fmus import build_all
+from . import prefork
 
 FMU_IDS = ("ElectropneumaticBench", "LoadForcePID")
 WANTS = frozenset({"metrics", "files", "trace"})
@@ -139,8 +150,6 @@ def fmu_folder(fmus: str | Path | None) -> Path | None:
 
 def _slaves(folder: Path | None, with_pid: bool, scenario) -> tuple:
     """This thread's reusable slaves for ``folder`` (made on first use)."""
-    from ..execution.run import default_slaves
-
     cache = _local.__dict__.setdefault("slaves", {})
     key = (folder, with_pid)
     if key not in cache:
@@ -179,13 +188,6 @@ def run_batch(
 
 
 def _run_one(data: dict[str, Any], want: set[str], folder: Path | None) -> dict[str, Any]:
-    import json
-
-    import yaml
-
-    from .. import scenario as sc
-    from ..execution.run import folder_files, run_scenario
-
     t0 = time.perf_counter()
     result: dict[str, Any] = {}
     with_pid = data.get("load", {}).get("kind", "none") != "none"
@@ -216,8 +218,6 @@ def _run_one(data: dict[str, Any], want: set[str], folder: Path | None) -> dict[
 
 def _run_in_folder(scenario, slaves: tuple, keep_trace: bool) -> tuple[Any, dict[str, bytes]]:
     """A run with a trace file or figures, into a temporary folder; the run and its files as bytes."""
-    from ..execution.run import run_scenario
-
     with tempfile.TemporaryDirectory(prefix="cosim-run-") as tmp:
         # the figures are drawn from data reduced as the run streams, never from the trace
         run = run_scenario(scenario, tmp, slaves=slaves, keep_trace=keep_trace)
@@ -234,17 +234,10 @@ def probe(fmus: str | Path | None) -> str:
 
     FMUs installed by digest are content-addressed: a process that passed the probe for a digest
     answers at once the next time (a second sweep on a warm cluster), without loading them again."""
-    from controller.compiled import library as controller_library
-
-    from ..execution.kernel import library
-    from ..execution.slaves import DirectFMUSlave
-
     if isinstance(fmus, str) and fmus in _PROBED:
         return _PROBED[fmus]
     folder = fmu_folder(fmus)
     if folder is None:
-        from cosim.fmus import build_all
-
         folder = Path(build_all()[FMU_IDS[0]]).parent
     for name in FMU_IDS:
         slave = DirectFMUSlave(folder / f"{name}.fmu", name)
@@ -475,8 +468,6 @@ def local_cluster(workers: int):
     import dask
     from distributed import LocalCluster
 
-    from . import prefork
-
     dask.config.set(prefork.dask_config())  # for the nannies' restarts too, not only their start
     with _ignore_ctrl_c():
         return LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
@@ -494,8 +485,6 @@ def open_pool(scheduler: str | None = None, workers: int | None = None, timeout:
     from distributed import Client
 
     if fmu_dir is None:
-        from cosim.fmus import build_all
-
         fmu_dir = Path(build_all()[FMU_IDS[0]]).parent
     bundle = FMUBundle.from_folder(fmu_dir)
     cluster = None

@@ -22,6 +22,7 @@ import numpy as np
 
 from .. import scenario as sc
 from ..execution.recorder import TRACE_COLUMNS
+from ..execution.run import run_scenario
 
 GOLDEN_DIR = Path(__file__).resolve().parents[2] / "tests" / "golden"
 GOLDEN_EVERY = 100
@@ -132,8 +133,6 @@ def compare(trace: dict[str, np.ndarray], metrics: dict, golden: Path) -> list[s
 
 def regenerate(out: Path = GOLDEN_DIR) -> list[Path]:
     """Run every golden scenario and write its trace and metrics under ``out``."""
-    from ..execution.run import run_scenario
-
     written = []
     for path in golden_scenarios():
         s = golden_variant(path)

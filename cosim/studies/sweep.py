@@ -42,7 +42,8 @@ import yaml
 
 from .. import scenario as sc
 from ..execution.files import atomic_write
-from ..execution.run import TRACE_FILES, OutputError, check_output_folder
+from ..execution.run import TRACE_FILES, OutputError, check_output_folder, make_controller
+from ..fmus import build_all
 from ..reports import drawing
 from ..reports.plots import import_matplotlib_meanwhile
 from ..reports.sweep_figures import METRICS, SweepFigures, bases, ok_values
@@ -157,8 +158,6 @@ def expand(sweep: Sweep, where: sc.Where, source: str | Path) -> list[Run]:
 
     Raises :class:`SweepError` naming the run, its parameters and the key at the first bad run.
     """
-    from ..execution.run import make_controller
-
     folder = Path(source).parent
     sweep_lines = _sweep_lines(where, sweep)
     overrides = nest(sweep.overrides)
@@ -315,8 +314,6 @@ def run_sweep(
     FMUs are built here, once, into ``fmu_dir`` (default ``build/fmus``) and sent to the workers.
     Raises :class:`SweepError` for a bad file, an unreachable scheduler or one without workers.
     """
-    from cosim.fmus import build_all
-
     sweep, runs = plan(path)
     out = Path(out_dir) if out_dir is not None else Path("results") / "sweeps" / sweep.name
     check_output_folder(out)  # before any run: a file there, a read-only disk (OutputError)

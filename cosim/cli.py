@@ -53,7 +53,7 @@ from .execution.run import (  # noqa: E402
 )
 from .execution.ssp import SSPError, export_ssp, run_ssp  # noqa: E402
 from .fmus import build_all  # noqa: E402
-from .reports import table  # noqa: E402
+from .reports import index_page, table  # noqa: E402
 from .studies import sweep_schema  # noqa: E402
 from .studies.calibrate_schema import load_calibration, read_trace  # noqa: E402
 
@@ -116,9 +116,11 @@ def _with_duration(scenario: sc.Scenario, duration: float | None) -> sc.Scenario
         raise CliError(_each_line("cosim: ", str(exc))) from None
 
 
-def _load(path: str | None) -> tuple[sc.Scenario, Path]:
-    source = Path(path) if path else sc.DEFAULT_SCENARIO
-    return sc.load(source), source
+def _load(path: str | None, sets: Sequence[str] = ()) -> tuple[sc.Scenario, Path]:
+    """The scenario a command names (a file, or a shipped scenario's name: :func:`cosim.scenario.find`)
+    with its ``--set key.path=value`` settings, validated with the file."""
+    source = sc.find(path) if path else sc.DEFAULT_SCENARIO
+    return sc.load(source, sc.parse_sets(sets), label="--set"), source
 
 
 class _Stopped(KeyboardInterrupt):
@@ -188,12 +190,20 @@ def _summary(result) -> str:
     lines = [f"{result.scenario.name}: {head} "
              f"({m['simulated_s']:.4g} s simulated in {m['wall_s']:.3g} s wall, "
              f"{(m['real_time_factor'] or 0):.1f}x real time)"]
+    law, sc_ = result.scenario.controller.type, result.scenario
+    # Table I's row of a paper law, the paper's value beside, for the paper's 60 s runs only
+    paper = table.PAPER_TABLE.get(law) if sc_.duration == 60.0 and sc_.reference.kind == "paper" else None
     for key, label, unit in (("energy", "Energy", ""), ("mean_abs_error", "Mean(|e_y|)", " m"),
                              ("std_u", "Std(u)", " V"), ("mean_alpha", "Mean(alpha)", "")):
         value = m.get(key)
-        lines.append(f"  {label:<12} {'-' if value is None else f'{value:.4g}'}{unit}")
+        shown = f"{'-' if value is None else f'{value:.4g}'}{unit}"
+        beside = paper.get(key) if paper else None
+        lines.append((f"  {label:<12} {shown:<14}" + (f" (paper's Table I, {law}: {beside:.4g}{unit})"
+                                                      if beside is not None else "")).rstrip())
     if result.out_dir is not None:
-        lines.append(f"  results in {result.out_dir}/")
+        figures = [f for f in m.get("files", []) if f.endswith((".png", ".svg", ".pdf"))]
+        page = " and index.html" if (result.out_dir / index_page.NAME).is_file() else ""
+        lines.append(f"  results in {result.out_dir}/" + (f": {len(figures)} figures{page}" if figures else ""))
     return "\n".join(lines)
 
 
@@ -222,6 +232,8 @@ def _build_fmus(force: bool = False) -> dict[str, Path]:
 
 
 def cmd_run_ssp(args: argparse.Namespace) -> int:
+    if args.set:
+        raise CliError("cosim: --set applies to a scenario; an .ssp sets its parameters in its bindings")
     out = Path(args.out) if args.out else Path("results") / Path(args.scenario).stem
     for name in ("duration", "step"):
         value = getattr(args, name)
@@ -243,7 +255,7 @@ def cmd_run_ssp(args: argparse.Namespace) -> int:
 
 
 def cmd_export_ssp(args: argparse.Namespace) -> int:
-    scenario, _ = _load(args.scenario)
+    scenario, _ = _load(args.scenario, args.set)
     paths = _build_fmus()
     try:
         order = args.component_order.split(",") if args.component_order else None
@@ -260,7 +272,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     if args.step is not None or args.order is not None or args.exchange_in_initialization or args.nanosecond_grid:
         raise CliError("cosim: --step, --order, --exchange-in-initialization and --nanosecond-grid apply to an "
                        ".ssp file; a scenario sets its step and order in master:")
-    scenario, _ = _load(args.scenario)
+    scenario, _ = _load(args.scenario, args.set)
     scenario = _with_duration(scenario, args.duration)
     out = Path(args.out) if args.out else Path("results") / scenario.name
     _check_out(out)
@@ -271,6 +283,7 @@ def cmd_run(args: argparse.Namespace) -> int:
             result = run_scenario(scenario, out, progress=update, keep_trace=False)
     finally:
         close()
+    _write_index(result, out)
     print(_summary(result))
     _print_warnings(result)
     if not result.ok:
@@ -281,19 +294,32 @@ def cmd_run(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _write_index(result, out: Path) -> None:
+    """The run folder's index.html (cosim.reports.index_page); a disk that cannot take it is a warning."""
+    if result.status == "interrupted":
+        return
+    try:
+        index_page.write(out, result.metrics, result.scenario.controller.type)
+    except OSError as exc:
+        print(f"cosim: {out / index_page.NAME}: not written: {exc.strerror or exc}", file=sys.stderr)
+
+
 def cmd_table(args: argparse.Namespace) -> int:
     folder = Path(args.scenarios)
     prefix = "nominal-" if args.nominal else ""
     out = Path(args.out)
+    sets = sc.parse_sets(args.set)
+    scenarios = {}
+    for law in table.LAWS:  # all four checked, with their --set, before anything is made
+        path = folder / f"{prefix}{law}.yaml"
+        if not path.exists():
+            raise CliError(f"cosim table: {path}: no such scenario")
+        scenarios[law] = (path, _with_duration(sc.load(path, sets, label="--set"), args.duration))
     _check_out(out)
     _build_fmus()
     metrics = {}
     failed = []
-    for law in table.LAWS:
-        path = folder / f"{prefix}{law}.yaml"
-        if not path.exists():
-            raise CliError(f"cosim table: {path}: no such scenario")
-        scenario = _with_duration(sc.load(path), args.duration)
+    for law, (path, scenario) in scenarios.items():
         if not args.keep_traces:  # Table I needs the metrics only; a trace is 100 MB a run
             data = scenario.resolved()
             scenario = sc.from_data({**data, "output": {**data["output"], "trace": False}}, source=str(path))
@@ -316,7 +342,8 @@ def cmd_table(args: argparse.Namespace) -> int:
         note = (f"Note: runs of {args.duration:g} s; the paper's columns and the bands are for 60 s runs "
                 "and are not comparable with these.")
         print(f"cosim table: {note}", file=sys.stderr)
-    files = table.write(metrics, out, "Table I (nominal bench)" if args.nominal else "Table I", note)
+    files = table.write(metrics, out, "Table I (nominal bench)" if args.nominal else "Table I", note,
+                        comparable=not note)
     print(files[0].read_text())
     print(f"written: {', '.join(str(f) for f in files)}", file=sys.stderr)
     if failed:
@@ -367,7 +394,7 @@ def _kind(path: Path) -> str:
     ``targets:``) or a scenario."""
     import yaml
 
-    node = sc._compose(sc.read_text(path, "YAML"), str(path))
+    node = sc.compose(sc.read_text(path, "YAML"), str(path))
     keys = {key.value for key, _ in node.value} if isinstance(node, yaml.MappingNode) else set()
     return "sweep" if "base" in keys else "calibration" if keys & {"trace", "targets"} else "scenario"
 
@@ -429,6 +456,14 @@ def cmd_list(args: argparse.Namespace) -> int:
             print(f"{path.relative_to(root)!s:<42} {w.run_count:<11} {w.description}")
         except sc.ScenarioError as exc:
             print(f"{path.relative_to(root)!s:<42} {'invalid':<11} {str(exc).splitlines()[0]}")
+    print(f"\n{'calibration':<42} {'mode':<11} description")
+    for path in sorted((sc.SCENARIO_ROOT / "calibration").glob("*.yaml")):
+        try:
+            cal, _ = load_calibration(path)
+            mode = "trace" if cal.trace is not None else "metrics"
+            print(f"{path.relative_to(root)!s:<42} {mode:<11} {cal.description}")
+        except sc.ScenarioError as exc:
+            print(f"{path.relative_to(root)!s:<42} {'invalid':<11} {str(exc).splitlines()[0]}")
     return EXIT_OK
 
 
@@ -466,7 +501,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     _check_dask_options(args)
     try:
         with _output_errors("cosim sweep: --out "):
-            result = run_sweep(args.sweep, args.out, scheduler=args.scheduler, workers=args.workers,
+            result = run_sweep(sc.find(args.sweep), args.out, scheduler=args.scheduler, workers=args.workers,
                                in_process=args.in_process, retry_failed=args.retry_failed,
                                timeout=args.timeout)
     except BuildError as exc:
@@ -487,7 +522,8 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     _check_dask_options(args)
     try:
         with _output_errors("cosim calibrate: --out "):
-            result = run_calibration(args.calibration, args.out, scheduler=args.scheduler, workers=args.workers,
+            result = run_calibration(sc.find(args.calibration), args.out, scheduler=args.scheduler,
+                                     workers=args.workers,
                                      in_process=args.in_process, timeout=args.timeout)
     except BuildError as exc:
         raise CliError(f"cosim: cannot build the FMUs and C kernels: {exc}", EXIT_BUILD) from None
@@ -506,9 +542,13 @@ def parser() -> argparse.ArgumentParser:
                        description="Run one scenario and write trace.csv, metrics.json, scenario.yaml and "
                                    "the paper's figures into the output folder.")
     default = sc.DEFAULT_SCENARIO.relative_to(sc.SCENARIO_ROOT.parent)
-    r.add_argument("scenario", nargs="?", help=f"scenario YAML or SSP archive (.ssp) (default: {default})")
+    r.add_argument("scenario", nargs="?", help="scenario YAML (a path, or a shipped one's name as `cosim list` "
+                   f"shows it, from any folder) or SSP archive (.ssp) (default: {default})")
     r.add_argument("--out", help="output folder (default: results/<scenario name>)")
     r.add_argument("--duration", type=float, help="override the simulated time (s)")
+    r.add_argument("--set", action="append", default=[], metavar="KEY.PATH=VALUE",
+                   help="set one of the scenario's keys, as a variant file would (repeatable), e.g. "
+                        "--set controller.k1=2500 --set bench.F_c=80; validated with the file")
     r.add_argument("--step", type=float, help="an .ssp's communication step (s) (default: the file's)")
     r.add_argument("--order", choices=("gauss-seidel", "jacobi"), help="an .ssp's stepping order (default: the file's)")
     r.add_argument("--exchange-in-initialization", action="store_true",
@@ -524,6 +564,9 @@ def parser() -> argparse.ArgumentParser:
                                    "SSP 1.0 archive any SSP tool can run; `cosim run FILE.ssp` runs it.")
     x.add_argument("scenario", help="scenario YAML")
     x.add_argument("--out", required=True, metavar="FILE.ssp", help="the archive to write")
+    x.add_argument("--set", action="append", default=[], metavar="KEY.PATH=VALUE",
+                   help="set one of the scenario's keys, as a variant file would (repeatable), e.g. "
+                        "--set controller.k1=2500 --set bench.F_c=80; validated with the file")
     x.add_argument("--component-order", metavar="A,B,C,D",
                    help="the components' order in the file (default: controller,load_pid,bench,reference, the "
                         "one that reproduces the native run; bench,controller,load_pid,reference steps as "
@@ -540,6 +583,9 @@ def parser() -> argparse.ArgumentParser:
     t.add_argument("--nominal", action="store_true", help="use the nominal-bench variants")
     t.add_argument("--out", default="results/table", help="output folder (default: results/table)")
     t.add_argument("--duration", type=float, help="override the simulated time (s), for a quick look")
+    t.add_argument("--set", action="append", default=[], metavar="KEY.PATH=VALUE",
+                   help="set a key of each of the four scenarios, as a variant file would (repeatable), e.g. "
+                        "--set controller.k1=2500 --set bench.F_c=80; validated with the file")
     t.add_argument("--keep-traces", action="store_true",
                    help="write each run's trace too (about 100 MB of CSV per 60 s run; off: metrics and figures)")
     t.set_defaults(func=cmd_table)

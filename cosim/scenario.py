@@ -13,7 +13,7 @@ lists every problem (up to 20), one a line, each naming the file, the line and t
 is replaced. ``extends: [a.yaml, b.yaml]`` merges ``b`` over ``a``, then the file over both. A base
 is looked for relative to the file, then in the shipped ``scenarios/`` folder, so that a file
 anywhere may say ``extends: paper/switching.yaml``. A file that changes ``controller.type`` keeps
-only the base's controller keys that mean the same for its law (see :func:`_merge`).
+only the base's controller keys that mean the same for its law (see :func:`merge`).
 
 Files over 1 MB, YAML aliases that expand past 10 000 values, nesting deeper than 64 levels and
 chains of ``extends`` longer than 64 files are refused in one line before anything is built.
@@ -24,7 +24,7 @@ from __future__ import annotations
 import json
 import math
 import re
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
@@ -76,7 +76,7 @@ class Invalid(ValueError):
 NAME_PATTERN = r"^[A-Za-z0-9_][A-Za-z0-9_.\-]*$"
 
 
-class _Strict(BaseModel):
+class Strict(BaseModel):
     # strict: no bool or text turned into a number (YAML reads `off` as false); no NaN or infinity.
     model_config = ConfigDict(extra="forbid", frozen=True, strict=True, allow_inf_nan=False)
 
@@ -85,7 +85,7 @@ PositiveFloat = Annotated[float, Field(gt=0)]
 NonNegativeFloat = Annotated[float, Field(ge=0)]
 
 
-class MasterConfig(_Strict):
+class MasterConfig(Strict):
     """How the master orders the slaves in a macro step (docs/model.md §5)."""
 
     order: Literal["gauss-seidel", "jacobi"] = Field(
@@ -104,7 +104,7 @@ class MasterConfig(_Strict):
     )
 
 
-class ReferenceConfig(_Strict):
+class ReferenceConfig(Strict):
     """The position reference: the paper's, a sine or a constant (m, Hz, rad)."""
 
     kind: Literal["paper", "sine", "constant"] = "paper"
@@ -127,7 +127,7 @@ PID_PARAMETER_NAMES = tuple(v.name for v in pid_model.PID_PARAMETERS)
 PID_ROWS = {v.name: v for v in pid_model.PID_PARAMETERS}
 
 
-class LoadConfig(_Strict):
+class LoadConfig(Strict):
     """The perturbation: the load actuator's force reference and its PID (N, Hz)."""
 
     kind: Literal["sine", "constant", "none"] = Field("sine", description="none: u_load held at 0")
@@ -164,7 +164,7 @@ BENCH_PARAMETER_NAMES = tuple(v.name for v in BENCH_PARAMETERS)
 BENCH_ROWS = {v.name: v for v in BENCH_PARAMETERS}
 
 #: The bench's Integer parameters that a scenario may give by name.
-_NAMED = {"flow_model": ph.FLOW_MODELS, "friction_model": ph.FRICTION_MODELS}
+NAMED = {"flow_model": ph.FLOW_MODELS, "friction_model": ph.FRICTION_MODELS}
 #: A chamber is filled from the supply and vented to the atmosphere: it cannot start outside
 #: [p_atm, p_s]. A start speed beyond the paper's operating domain |v| <= 1 m/s would leave the
 #: domain at the first step, so it is refused too, though the model holds up to higher speeds.
@@ -176,7 +176,7 @@ def _unknown_name(key: str, known: tuple[str, ...], what: str) -> str | None:
     """Why ``key`` is not one of ``known`` (with the closest name, or the list), or ``None``."""
     if key in known:
         return None
-    close = _close_match(key, known)
+    close = close_match(key, known)
     return f"unknown {what}; " + (f"did you mean {close!r}?" if close else f"known: {', '.join(known)}")
 
 
@@ -191,8 +191,8 @@ def _row_problem(row: Variable, value: Any) -> str | None:
 
 def _bench_problem(key: str, value: Any) -> str | None:
     """Why ``value`` cannot be the bench parameter ``key`` on its own, or ``None``."""
-    if key in _NAMED:
-        named = _NAMED[key]
+    if key in NAMED:
+        named = NAMED[key]
         if (isinstance(value, str) and value in named) or (
                 isinstance(value, int | float) and not isinstance(value, bool) and value in named.values()):
             return None
@@ -225,7 +225,7 @@ def check_bench(overrides: dict[str, Any]) -> dict[str, float]:
         if problem:
             problems.append(((key,), problem))
         else:
-            out[key] = float(_NAMED[key].get(value, value) if key in _NAMED else value)
+            out[key] = float(NAMED[key].get(value, value) if key in NAMED else value)
     if not problems:  # the ranges that depend on two parameters
         merged = ph.bench_defaults() | out
         if merged["u_db"] >= merged["u_max"]:
@@ -254,8 +254,8 @@ def _bench_json_schema() -> dict[str, Any]:
             prop["exclusiveMinimum" if open_lo else "minimum"] = lo
         if math.isfinite(hi):
             prop["maximum"] = hi
-        if v.name in _NAMED:
-            prop = {"enum": [*_NAMED[v.name], *_NAMED[v.name].values()], "description": v.description}
+        if v.name in NAMED:
+            prop = {"enum": [*NAMED[v.name], *NAMED[v.name].values()], "description": v.description}
         properties[v.name] = prop
     return {"additionalProperties": False, "properties": properties}
 
@@ -268,7 +268,7 @@ PAPER_GAINS = ("k1", "k2", "lam", "u_max", "delay_samples")
 LAW_KEYS = ("eps_s", "eps_sd", "k_alpha", "params")
 
 
-class ControllerConfig(_Strict):
+class ControllerConfig(Strict):
     """The controller: a paper law by name or a user class ``"module:Class"`` with ``params``.
 
     Gains by the names of docs/model.md §4; a gain left out takes the paper's value for that law
@@ -312,7 +312,7 @@ class ControllerConfig(_Strict):
         return self
 
 
-class SensingConfig(_Strict):
+class SensingConfig(Strict):
     """How the controller senses the bench (docs/model.md §4): SI units, noise as standard deviations."""
 
     mode: Literal["ideal", "differentiator", "linear"] = "differentiator"
@@ -346,7 +346,7 @@ def l_range(sensing: Mapping[str, Any]) -> tuple[float, float]:
     return SECOND_ROUND_L
 
 
-class OutputConfig(_Strict):
+class OutputConfig(Strict):
     """What a run writes. Metrics always use every macro step, whatever ``every`` says."""
 
     every: Annotated[int, Field(ge=1)] = Field(1, description="record every n-th macro step")
@@ -358,7 +358,25 @@ class OutputConfig(_Strict):
     )
 
 
-class Scenario(_Strict):
+def steps_problem(duration: float, step: float, written: set[str]) -> tuple[tuple[str, ...], str] | None:
+    """What is wrong with ``duration`` and ``step`` together (a run is a whole number of steps, at
+    least one, at most 1e10), as ``(key path, reason)``, or ``None``; ``written``: the keys the
+    file gave (the step is blamed unless only the duration was written)."""
+    n = duration / step
+    if not math.isfinite(n) or n > 1e10:
+        return ("step",), f"must give at most 1e10 steps of the duration (got {n:g})"
+    if abs(n - round(n)) > 1e-6:
+        if "step" not in written and "duration" in written:
+            return ("duration",), (f"must be a whole number of steps of {step:.10g} s "
+                                   f"(got {duration:.10g} s: {n:.10g} steps)")
+        return ("step",), (f"must divide the duration {duration:.10g} s into whole steps "
+                           f"(got {step:.10g} s: {n:.10g} steps)")
+    if round(n) < 1:
+        return ("step",), f"must not exceed the duration {duration:g} s (got {step:g} s)"
+    return None
+
+
+class Scenario(Strict):
     """One co-simulation run; see the module docstring for the file format."""
 
     name: str = Field(..., min_length=1, pattern=NAME_PATTERN)
@@ -386,18 +404,25 @@ class Scenario(_Strict):
 
     @model_validator(mode="after")
     def _steps(self) -> Scenario:
-        n = self.duration / self.step
-        if not math.isfinite(n) or n > 1e10:
-            raise Invalid((("step",), f"must give at most 1e10 steps of the duration (got {n:g})"))
-        if abs(n - round(n)) > 1e-6:  # blame the step, unless only the duration was written
-            if "step" not in self.model_fields_set and "duration" in self.model_fields_set:
-                raise Invalid((("duration",), f"must be a whole number of steps of {self.step:.10g} s "
-                                              f"(got {self.duration:.10g} s: {n:.10g} steps)"))
-            raise Invalid((("step",), f"must divide the duration {self.duration:.10g} s into whole steps "
-                                      f"(got {self.step:.10g} s: {n:.10g} steps)"))
-        if round(n) < 1:
-            raise Invalid((("step",), f"must not exceed the duration {self.duration:g} s (got {self.step:g} s)"))
+        problem = steps_problem(self.duration, self.step, self.model_fields_set)
+        if problem is not None:
+            raise Invalid(problem)
         return self
+
+    def model_copy(self, *, update: Mapping[str, Any] | None = None, deep: bool = False) -> Scenario:
+        """A copy with ``update``'s keys replaced, validated as a file is: pydantic's own copy skips
+        validation, so an impossible value (a duration that is not a whole number of steps) would
+        reach a run. Raises :class:`ScenarioError` in the scenario's one-line form."""
+        if not update:
+            return super().model_copy(deep=deep)
+        data = {**self.model_dump(exclude_unset=True), **update}
+        fields_set = set(self.model_fields_set) | set(update)
+        try:
+            copy = type(self).model_validate(data)
+        except ValidationError as exc:
+            raise ScenarioError(error_lines(problems(exc, type(self)), {}, f"{self.name} (model_copy)")) from None
+        object.__setattr__(copy, "__pydantic_fields_set__", fields_set)
+        return copy
 
     @property
     def n_steps(self) -> int:
@@ -427,7 +452,7 @@ class Scenario(_Strict):
             for key in (*PAPER_GAINS, *LAW_KEYS):
                 if ctrl.get(key) is None:
                     ctrl.pop(key, None)
-        for key, named in _NAMED.items():
+        for key, named in NAMED.items():
             if key in data["bench"]:
                 data["bench"][key] = {v: k for k, v in named.items()}[int(data["bench"][key])]
         return data
@@ -488,12 +513,12 @@ def load_model(path: Path, what: str, model: type[BaseModel], error: type[Except
     source = str(path)
     where: Where = {}
     try:
-        node = _compose(read_text(path, what), source)
+        node = compose(read_text(path, what), source)
         if node is None:
             raise error(f"{source}:1: the file is empty")
         if not isinstance(node, yaml.MappingNode):
             raise error(f"{source}:{node.start_mark.line + 1}: a {what} is a mapping of keys")
-        data = _to_data(node, source, (), where)
+        data = to_data(node, source, (), where)
     except ScenarioError as exc:
         raise error(exc.problems) from None
     try:
@@ -502,7 +527,7 @@ def load_model(path: Path, what: str, model: type[BaseModel], error: type[Except
         raise error(error_lines(problems(exc, model), where, source)) from None
 
 
-def _compose(text: str, source: str) -> yaml.Node | None:
+def compose(text: str, source: str) -> yaml.Node | None:
     try:
         return yaml.compose(text, Loader=_Loader)
     except yaml.YAMLError as exc:
@@ -515,7 +540,7 @@ def _compose(text: str, source: str) -> yaml.Node | None:
 
 
 class _Walk:
-    """What one :func:`_to_data` walk has seen: YAML aliases share nodes, so a node met again is
+    """What one :func:`to_data` walk has seen: YAML aliases share nodes, so a node met again is
     an alias being expanded, and those are counted against :data:`MAX_ALIAS_NODES`."""
 
     def __init__(self) -> None:
@@ -524,7 +549,7 @@ class _Walk:
         self.constructor = _Loader("")  # one for the walk: building a loader costs more than a value
 
 
-def _to_data(node: yaml.Node, source: str, path: tuple[str, ...], where: Where, walk: _Walk | None = None) -> Any:
+def to_data(node: yaml.Node, source: str, path: tuple[str, ...], where: Where, walk: _Walk | None = None) -> Any:
     """Plain data from a YAML node, recording the line of every key path in ``where``."""
     walk = walk or _Walk()
     line = node.start_mark.line + 1
@@ -547,11 +572,11 @@ def _to_data(node: yaml.Node, source: str, path: tuple[str, ...], where: Where, 
             if key in out:
                 raise ScenarioError(f"{source}:{key_node.start_mark.line + 1}: {'.'.join((*path, key))}: duplicate key")
             where[(*path, key)] = (source, key_node.start_mark.line + 1)
-            out[key] = _to_data(value_node, source, (*path, key), where, walk)
+            out[key] = to_data(value_node, source, (*path, key), where, walk)
             where[(*path, key)] = (source, key_node.start_mark.line + 1)
         return out
     if isinstance(node, yaml.SequenceNode):
-        return [_to_data(v, source, (*path, str(i)), where, walk) for i, v in enumerate(node.value)]
+        return [to_data(v, source, (*path, str(i)), where, walk) for i, v in enumerate(node.value)]
     try:
         return walk.constructor.construct_object(node)
     except Exception as exc:  # PyYAML's constructors raise anything on a bad tagged value (!!int abc)
@@ -569,7 +594,7 @@ def _merge_mappings(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any
     return out
 
 
-def _merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
+def merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
     """``over`` merged over ``base``: mappings key by key, everything else replaced.
 
     If ``over`` changes ``controller.type``, the base's keys that belong to its law go (the eps
@@ -589,7 +614,7 @@ def _merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
-def _find_base(path: Path, name: str) -> Path | None:
+def find_base(path: Path, name: str) -> Path | None:
     """The file ``extends: name`` means in ``path``: relative to it, else to the shipped scenarios."""
     for folder in (path.parent, SCENARIO_ROOT):
         candidate = (folder / name).resolve()
@@ -598,17 +623,17 @@ def _find_base(path: Path, name: str) -> Path | None:
     return None
 
 
-def _read(path: Path, where: Where, chain: tuple[Path, ...] = ()) -> dict[str, Any]:
+def read(path: Path, where: Where, chain: tuple[Path, ...] = ()) -> dict[str, Any]:
     source = str(path)
     if path.resolve() in chain:
         raise ScenarioError(f"{source}:1: extends: circular ({' -> '.join(str(p) for p in (*chain, path))})")
-    node = _compose(read_text(path), source)
+    node = compose(read_text(path), source)
     if node is None:
         raise ScenarioError(f"{source}:1: the file is empty")
     if not isinstance(node, yaml.MappingNode):
         raise ScenarioError(f"{source}:{node.start_mark.line + 1}: a scenario is a mapping of keys")
     own: Where = {}
-    data = _to_data(node, source, (), own)
+    data = to_data(node, source, (), own)
     bases = data.get("extends")
     if bases is None:
         where.update(own)
@@ -623,20 +648,20 @@ def _read(path: Path, where: Where, chain: tuple[Path, ...] = ()) -> dict[str, A
                             f"(this file is {len(chain) + 1} deep, from {chain[0]})")
     merged: dict[str, Any] = {}
     for base_name in bases:  # later bases override earlier ones, the file itself overrides all
-        base_path = _find_base(path, base_name)
+        base_path = find_base(path, base_name)
         if base_path is None:
             raise ScenarioError(
                 f"{source}:{line}: extends: no such file {base_name!r} (looked for "
                 f"{(path.parent / base_name).resolve()} and {SCENARIO_ROOT / base_name}: paths are relative "
                 "to the scenario file or to the shipped scenarios/ folder)"
             )
-        base = _read(base_path, where, (*chain, path.resolve()))
+        base = read(base_path, where, (*chain, path.resolve()))
         for key in ("name", "description", "extends"):  # a file's own: not inherited
             base.pop(key, None)
             where.pop((key,), None)  # so that an error on them points at this file, not the base
-        merged = _merge(merged, base)
+        merged = merge(merged, base)
     where.update(own)  # the variant's own keys point at the variant
-    return _merge(merged, data)
+    return merge(merged, data)
 
 
 def _known_prefix(where: Where, loc: tuple[Any, ...]) -> tuple[str, ...]:
@@ -647,7 +672,7 @@ def _known_prefix(where: Where, loc: tuple[Any, ...]) -> tuple[str, ...]:
     return path
 
 
-def _locate(where: Where, loc: tuple[Any, ...], fallback: str) -> str:
+def locate(where: Where, loc: tuple[Any, ...], fallback: str) -> str:
     source, line = where.get(_known_prefix(where, loc), (fallback, None))
     return source if line is None else f"{source}:{line}"
 
@@ -666,7 +691,7 @@ def _short_repr(value: Any, limit: int = 40) -> str:
     return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
-def _close_match(name: str, known: Any) -> str | None:
+def close_match(name: str, known: Any) -> str | None:
     """The name in ``known`` closest to ``name``, case aside (``Fc`` -> ``F_c``), or ``None``."""
     import difflib
 
@@ -698,7 +723,7 @@ def unknown_key(model: Any, loc: tuple[str, ...]) -> str:
     """``unknown key`` with the closest key the section at ``loc[:-1]`` has, or the list of them."""
     section = _model_at(model, loc[:-1])
     known = tuple(getattr(section, "model_fields", ()))
-    close = _close_match(loc[-1], known) if loc else None
+    close = close_match(loc[-1], known) if loc else None
     if close:
         return f"unknown key; did you mean {close!r}?"
     return f"unknown key; known: {', '.join(known)}" if known else "unknown key"
@@ -765,7 +790,7 @@ def error_lines(found: list[tuple[tuple[str, ...], str]], where: Where, source: 
     for loc, message in found:
         place = where.get(_known_prefix(where, loc), (source, 0))  # sorted by file, then line
         key = ".".join(loc) if loc else "(top level)"
-        located.append((place, f"{_locate(where, loc, source)}: {key}: {message}"))
+        located.append((place, f"{locate(where, loc, source)}: {key}: {message}"))
     return [text for _, text in sorted(located, key=lambda item: item[0])]
 
 
@@ -775,14 +800,85 @@ def from_data(data: dict[str, Any], where: Where | None = None, source: str = "<
     try:
         return Scenario.model_validate(data)
     except ValidationError as exc:
-        raise ScenarioError(error_lines(problems(exc, Scenario), where, source)) from None
+        found = problems(exc, Scenario)
+        # pydantic checks the whole before the parts are valid: the steps' problem is found here too
+        if not any(loc[:1] in (("duration",), ("step",)) for loc, _ in found) and isinstance(data, dict):
+            duration, step = data.get("duration", 60.0), data.get("step", 2e-4)
+            if all(isinstance(x, float) and math.isfinite(x) and x > 0 for x in (duration, step)):
+                extra = steps_problem(duration, step, set(data))
+                if extra is not None:
+                    found.append(extra)
+        raise ScenarioError(error_lines(found, where, source)) from None
 
 
-def load(path: str | Path) -> Scenario:
-    """Read, merge (``extends``) and validate a scenario file."""
-    path = Path(path)
+def find(name: str | Path) -> Path:
+    """The file ``name`` means: a path (absolute, or from the current folder), else a shipped
+    file's name as ``extends:`` finds it (``paper/switching`` or ``paper/switching.yaml``, under
+    ``scenarios/``; sweeps and calibrations too: ``sweeps/eps-bands``), from any folder. Refused in
+    one line, naming where it looked."""
+    path = Path(name)
+    tried = [path] if path.is_absolute() else [path, SCENARIO_ROOT / path]
+    for candidate in tried:
+        for file in (candidate, candidate.with_name(candidate.name + ".yaml")):
+            if file.is_file():
+                return file
+    looked = " and ".join(str(t) for t in tried)
+    raise ScenarioError(f"{name}: no such scenario file (looked for {looked}, with and without .yaml; "
+                        "`cosim list` shows the shipped ones)")
+
+
+def parse_sets(items: Sequence[str], option: str = "--set") -> dict[str, Any]:
+    """``key.path=value`` settings (the command line's ``--set``) as nested data; each value is read
+    as YAML reads a value in a file (``2.5e3`` a number, ``lugre`` a text, ``[1, 2]`` a list)."""
+    data: dict[str, Any] = {}
+    for item in items:
+        key, sep, text = item.partition("=")
+        path = key.strip().split(".")
+        if not sep or not all(p.strip() for p in path):
+            raise ScenarioError(f"{option} {item!r}: must be key.path=value (for example controller.k1=2500)")
+        try:
+            node = yaml.compose(text or "null", Loader=_Loader)
+            value = to_data(node, option, (), {}) if node is not None else None
+        except (yaml.YAMLError, ScenarioError):
+            raise ScenarioError(f"{option} {item!r}: the value is not a YAML value") from None
+        _set_path(data, [p.strip() for p in path], value, f"{option} {item!r}")
+    return data
+
+
+def _set_path(data: dict[str, Any], path: list[str], value: Any, what: str) -> None:
+    here = data
+    for i, part in enumerate(path[:-1]):
+        nxt = here.setdefault(part, {})
+        if not isinstance(nxt, dict):
+            raise ScenarioError(f"{what}: {'.'.join(path[:i + 1])} is set to a value and has no keys")
+        here = nxt
+    here[path[-1]] = value
+
+
+def leaves(data: Mapping[str, Any], prefix: tuple[str, ...] = ()) -> list[tuple[str, ...]]:
+    out: list[tuple[str, ...]] = []
+    for key, value in data.items():
+        path = (*prefix, str(key))
+        out += leaves(value, path) if isinstance(value, Mapping) and value else [path]
+    return out
+
+
+def load(path: str | Path, overrides: Mapping[str, Any] | None = None, *, label: str = "override") -> Scenario:
+    """Read, merge (``extends``) and validate a scenario file (:func:`find` resolves ``path``).
+
+    ``overrides``: the scenario's own keys, nested (``{"duration": 10.0, "controller": {"k1":
+    2500.0}}``), merged over the file as a variant's keys are; validated with the file, a problem
+    named ``<label> key.path`` (the command line's ``--set``)."""
+    path = find(path)
     where: Where = {}
-    data = _read(path, where)
+    data = read(path, where)
+    if overrides:
+        if not isinstance(overrides, Mapping):
+            raise ScenarioError(f"{label}: must be a mapping of the scenario's keys (got {_short_repr(overrides)})")
+        data = merge(data, dict(overrides))
+        for leaf in leaves(overrides):
+            for depth in range(1, len(leaf) + 1):
+                where[leaf[:depth]] = (label, None)
     return from_data(data, where, str(path))
 
 

@@ -15,7 +15,9 @@ Files, in ``output.figure_format`` (png, svg or pdf), each written atomically:
 * ``fig3_position``: the position ``y`` and its reference ``y_ref`` (mm);
 * ``fig4_error``: the tracking error ``e_y = y - y_ref`` (mm);
 * ``fig5_command``: the control input ``u`` (V);
-* ``fig6_alpha_zoom``: the exponent ``alpha`` for 22.5 <= t <= 23 s, every sample;
+* ``fig6_alpha_zoom``: the exponent ``alpha`` for 22.5 <= t <= 23 s, every sample, as the paper's Fig. 6;
+  where the law does not switch there in this run, the half-second where it switches most, said in
+  the title;
 * ``fig7_overview``: position, error, command and ``alpha`` stacked, as the paper's Fig. 7;
 * ``chambers``: the chamber pressures ``p_P`` and ``p_N`` (bar).
 """
@@ -145,6 +147,51 @@ class Envelope:
         return self._sum[self.signals.index(signal), filled] / self._count[filled]
 
 
+class BusiestWindow:
+    """The window of ``length`` samples (windows aligned on multiples of ``length`` from ``k = 0``)
+    in which ``signal`` changes value most often, kept sample by sample, fed chunk by chunk as
+    :class:`Envelope` is: memory is two windows whatever the run's length. Ties go to the earliest.
+    For Fig. 6: the exponent where the law switches most, when the paper's window does not show it."""
+
+    def __init__(self, signal: str, length: int) -> None:
+        self.signal, self.length = signal, max(1, length)
+        self._k = 0  # the first sample of the window being filled
+        self._time: list[np.ndarray] = []
+        self._values: list[np.ndarray] = []
+        self.best: tuple[int, np.ndarray, np.ndarray] | None = None  # k_start, time, values
+        self.best_changes = 0
+
+    def add(self, k0: int, values: Mapping[str, np.ndarray]) -> None:
+        time, signal = np.asarray(values["time"]), np.asarray(values[self.signal])
+        i = 0
+        while i < signal.size:
+            room = self._k + self.length - (k0 + i)
+            take = min(room, signal.size - i)
+            self._time.append(time[i:i + take])
+            self._values.append(signal[i:i + take])
+            i += take
+            if take == room:
+                self._close()
+
+    def _close(self) -> None:
+        values = np.concatenate(self._values)
+        changes = int(np.count_nonzero(values[1:] != values[:-1]))
+        if changes > self.best_changes:
+            self.best, self.best_changes = (self._k, np.concatenate(self._time), values), changes
+        self._k += self.length
+        self._time, self._values = [], []
+
+    def envelope(self, columns: int) -> Envelope | None:
+        """The busiest whole window as an :class:`Envelope` (one sample a column), or ``None`` if
+        the signal never changes in a whole window."""
+        if self.best is None:
+            return None
+        k, time, values = self.best
+        env = Envelope(("time", self.signal), k, k + time.size, columns)
+        env.add(k, {"time": time, self.signal: values})
+        return env
+
+
 def _window(t0: float, t1: float, step: float, n_steps: int) -> tuple[int, int]:
     """The sample indices ``k`` with ``t0 <= k * step <= t1``, within the run."""
     k0 = int(np.ceil(t0 / step - 1e-9))
@@ -162,6 +209,8 @@ class FigureData:
     run: Envelope  #: RUN_SIGNALS over the whole run, COLUMNS columns
     zoom: Envelope  #: ZOOM_SIGNALS over the ZOOM window, every sample
     zoom_planned: bool  #: whether the run was long enough to reach the zoom window
+    #: the window of the zoom's length where alpha switches most: Fig. 6 when it does not in ZOOM
+    busiest: BusiestWindow | None = None
 
     @classmethod
     def for_scenario(cls, scenario: Scenario) -> FigureData:
@@ -175,12 +224,13 @@ class FigureData:
             run=Envelope(RUN_SIGNALS, 0, n, COLUMNS),
             zoom=Envelope(ZOOM_SIGNALS, k0, k1, ZOOM_COLUMNS),
             zoom_planned=k1 > k0,
+            busiest=BusiestWindow("alpha", round((ZOOM[1] - ZOOM[0]) / step)),
         )
 
     @property
     def reducers(self) -> tuple[Envelope, Envelope]:
         """What the recorder feeds with every chunk of macro steps."""
-        return self.run, self.zoom
+        return (self.run, self.zoom) + ((self.busiest,) if self.busiest is not None else ())
 
 
 def save_figure(fig, path: Path, fmt: str = "png") -> Path:
@@ -345,15 +395,38 @@ SYMBOLS = {"y_ref": "reference y_ref", "F_ref": "PID reference F_ref", "F_ext": 
            "e": "e_y", "u": "u", "alpha": "α"}
 
 
+def _binary(env: Envelope, signal: str) -> bool:
+    """Whether the signal only ever takes the values 0 and 1 (the switching law's alpha)."""
+    return bool(np.isin(env.min(signal), (0.0, 1.0)).all() and np.isin(env.max(signal), (0.0, 1.0)).all())
+
+
+def _alpha_panel(ax, data: FigureData) -> None:
+    """alpha over the whole run: a min-max band of a signal that jumps between 0 and 1 fills the
+    panel and says nothing, so the panel shows alpha's mean over each pixel column's time, named as
+    what it is: for the switching law (alpha is 0 or 1) the share of that time spent in the linear
+    algorithm."""
+    env = data.run
+    t = env.mean("time")
+    width = data.duration / env.columns
+    ax.plot(t, env.mean("alpha"), color=MEASURED, lw=0.9)
+    if _binary(env, "alpha"):
+        ax.set_ylabel(f"share of each {width * 1e3:.3g} ms\nwith α = 1 (linear)", fontsize=8.5)
+    else:
+        ax.set_ylabel(f"α, mean over\neach {width * 1e3:.3g} ms", fontsize=8.5)
+    ax.set_xlim(0.0, data.duration)
+    ax.set_ylim(-0.05, 1.05)
+
+
 def _panel(ax, data: FigureData, key: str, fmt: str) -> None:
+    if key == "alpha":
+        _alpha_panel(ax, data)
+        return
     ylabel, ref, signal, scale = PANELS[key]
     _band(ax, data.run, signal, scale, MEASURED, fmt)
     if ref is not None:  # over the measured signal, as the paper draws it
         _reference(ax, data.run, ref, scale)
     ax.set_ylabel(ylabel)
     ax.set_xlim(0.0, data.duration)
-    if key == "alpha":
-        ax.set_ylim(-0.05, 1.05)
 
 
 def _legend_for(fig: Figure, key: str) -> None:
@@ -371,18 +444,37 @@ def _single(data: FigureData, out: Path, fmt: str, name: str, key: str, what: st
     return save_figure(fig, out / f"{name}.{fmt}", fmt)
 
 
+def _switches(env: Envelope) -> bool:
+    """Whether alpha takes more than one value in the window."""
+    return _has_alpha(env) and bool(np.nanmax(env.max("alpha")) > np.nanmin(env.min("alpha")))
+
+
 def _zoom(data: FigureData, out: Path, fmt: str) -> Path:
+    """Fig. 6: alpha every sample over the paper's window (22.5 to 23 s); where the law does not
+    switch there in this run, over the window of the same length where it switches most, said in
+    the title, so that the figure shows what the paper's shows: the law switching."""
     fig, (ax,) = _figure(1, 2.9)
-    ax.set_xlim(*ZOOM)
-    if _has_alpha(data.zoom):
-        _band(ax, data.zoom, "alpha", 1.0, MEASURED, fmt, steps=True)
+    env, where = data.zoom, f"{ZOOM[0]:g} s ≤ t ≤ {ZOOM[1]:g} s (the paper's window)"
+    busiest = data.busiest.envelope(ZOOM_COLUMNS) if data.busiest is not None else None
+    if not _switches(env) and busiest is not None:
+        t = busiest.mean("time")
+        env = busiest
+        where = f"{t[0]:.4g} s ≤ t ≤ {t[-1]:.4g} s, where it switches most"
+        ax.set_title(f"{data.busiest.best_changes} switches here; none in the paper's window, "
+                     f"{ZOOM[0]:g} s ≤ t ≤ {ZOOM[1]:g} s, in this run", fontsize=8.5, color="0.3")
+    if _has_alpha(env):
+        t = env.mean("time")
+        ax.set_xlim(t[0], t[-1])
+        _band(ax, env, "alpha", 1.0, MEASURED, fmt, steps=True)
     else:
+        ax.set_xlim(*ZOOM)
         why = ("the run ends before 22.5 s" if not data.zoom_planned or not data.zoom.filled.any()
                else f"the {data.title} has no exponent alpha")
         ax.text(0.5, 0.5, f"no alpha to show: {why}", ha="center", va="center", transform=ax.transAxes)
     ax.set_ylabel("exponent α")
+    ax.set_xlabel("time t (s)")
     ax.set_ylim(-0.05, 1.05)
-    _titles(fig, f"Exponent α for {ZOOM[0]:g} s ≤ t ≤ {ZOOM[1]:g} s, every sample", data)
+    _titles(fig, f"Exponent α every sample for {where}", data)
     return save_figure(fig, out / f"fig6_alpha_zoom.{fmt}", fmt)
 
 
@@ -401,7 +493,7 @@ def _chambers(data: FigureData, out: Path, fmt: str) -> Path:
     fig, (ax,) = _figure(1, 2.9)
     for pressure, color in (("p_P", MEASURED), ("p_N", SECOND)):
         _band(ax, data.run, pressure, 1e-5, color, fmt)
-    ax.set_ylabel("pressure (bar)")
+    ax.set_ylabel("absolute pressure (bar)")
     ax.set_xlim(0.0, data.duration)
     _legend(fig, [(_line(MEASURED), "p_P: mean per pixel column"), (_line(SECOND), "p_N"),
                   (_patch("0.5"), "min to max")])

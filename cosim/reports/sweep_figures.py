@@ -138,11 +138,6 @@ def pareto(data: SweepFigures, out: Path) -> Path:
     if front:
         ax.step(*zip(*front, strict=True), where="post", color="black", lw=1.2, ls="--", label="Pareto front")
         ax.scatter(*zip(*front, strict=True), s=60, facecolors="none", edgecolors="black")
-    if data.grid and len(front) <= 12:  # name the grid points on the front
-        for i, (x, y) in enumerate(front):
-            text = ", ".join(f"{k.rsplit('.', 1)[-1]}={point_of[x, y][k]:g}" if finite(point_of[x, y][k])
-                             else f"{k.rsplit('.', 1)[-1]}={point_of[x, y][k]}" for k in data.swept)
-            ax.annotate(text, (x, y), xytext=(5, 4 if i % 2 else -10), textcoords="offset points", fontsize=7)
     if everything and min(min(p) for p in everything) > 0:
         ax.set_xscale("log")
         ax.set_yscale("log")
@@ -153,10 +148,42 @@ def pareto(data: SweepFigures, out: Path) -> Path:
     _fixed_places(ax, 0.75 / (PARETO_WIDTH_IN - PARETO_LEFT_IN - PARETO_RIGHT_IN), 0.35 / PARETO_AXES_IN)
     ax.set_title(f"{data.name}: energy vs tracking error (lower left is better)", y=1.0)
     ax.grid(True, which="both", alpha=0.3)
+    if data.grid and len(front) <= 12:  # name the grid points on the front, the axes' limits now fixed
+        labels = [", ".join(f"{k.rsplit('.', 1)[-1]}={point_of[x, y][k]:g}" if finite(point_of[x, y][k])
+                            else f"{k.rsplit('.', 1)[-1]}={point_of[x, y][k]}" for k in data.swept) for x, y in front]
+        _label_points(fig, ax, front, labels)
     # below the axes, never on the points
     fig.legend(*ax.get_legend_handles_labels(), loc="lower center", bbox_to_anchor=(0.5, 0.0),
                ncol=LEGEND_COLUMNS, frameon=False, fontsize=8)
     return save_figure(fig, out / "pareto.png")
+
+
+#: Where a point's label may go, in points from the point (x, y), tried in this order.
+LABEL_OFFSETS = ((5, 3), (5, -9), (-5, 3), (-5, -9), (5, 12), (-5, 12), (5, -18), (-5, -18), (5, 21), (-5, 21),
+                 (5, -27), (-5, -27))
+
+
+def _label_points(fig, ax, points: list[tuple[float, float]], labels: list[str]) -> list:
+    """Label each point beside it, at the first offset of :data:`LABEL_OFFSETS` where the label lies
+    inside the axes and over no label placed before (measured on the drawn text), else at the last
+    place tried; returns the annotations."""
+    renderer = fig.canvas.get_renderer()
+    ax.autoscale_view()
+    inside = ax.get_window_extent(renderer)
+    placed, texts = [], []
+    for (x, y), label in zip(points, labels, strict=True):
+        for dx, dy in LABEL_OFFSETS:
+            text = ax.annotate(label, (x, y), xytext=(dx, dy), textcoords="offset points", fontsize=7,
+                               ha="left" if dx > 0 else "right", va="bottom")
+            box = text.get_window_extent(renderer)
+            fits = (inside.x0 <= box.x0 and box.x1 <= inside.x1 and inside.y0 <= box.y0 and box.y1 <= inside.y1
+                    and not any(box.overlaps(other) for other in placed))
+            if fits or (dx, dy) == LABEL_OFFSETS[-1]:
+                placed.append(box)
+                texts.append(text)
+                break
+            text.remove()
+    return texts
 
 
 def spread(data: SweepFigures, out: Path) -> Path:

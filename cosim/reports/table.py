@@ -218,7 +218,16 @@ def _band_value(b: Band) -> str:
     return f"{b.value:.4g}"
 
 
-def markdown(m: Mapping[str, Mapping[str, Any]], title: str = "Table I", note: str = "") -> str:
+def _verdict(b: Band, comparable: bool) -> str:
+    if not comparable:  # a band is a claim about the paper's 60 s runs; another length has no verdict
+        return "n/a (not a 60 s run)"
+    return "yes" if b.holds else "**no**"
+
+
+def markdown(m: Mapping[str, Mapping[str, Any]], title: str = "Table I", note: str = "",
+             comparable: bool = True) -> str:
+    """Table I as Markdown, then the acceptance bands; ``comparable=False`` (runs that are not the
+    paper's 60 s) shows each band's value without a verdict."""
     rows = [[_cell(c) for c in r] for r in table_rows(m)]
     out = [f"## {title}: simulation beside the paper", "", *([note, ""] if note else []),
            "| " + " | ".join(rows[0]) + " |",
@@ -226,12 +235,12 @@ def markdown(m: Mapping[str, Mapping[str, Any]], title: str = "Table I", note: s
     out += ["| " + " | ".join(r) + " |" for r in rows[1:]]
     out += ["", "### Acceptance bands (docs/model.md §8)", "", "| band | value | wanted | holds |", "|---|---|---|---|"]
     for b in acceptance(m):
-        out.append(f"| {_cell(b.name)} | {_band_value(b)} | {b.wanted} | {'yes' if b.holds else '**no**'} |")
+        out.append(f"| {_cell(b.name)} | {_band_value(b)} | {b.wanted} | {_verdict(b, comparable)} |")
     in_motion = motion_acceptance(m)
     if in_motion:
         out += ["", "### In motion (docs/model.md §9)", "", "| band | value | wanted | holds |", "|---|---|---|---|"]
         for b in in_motion:
-            out.append(f"| {_cell(b.name)} | {_band_value(b)} | {b.wanted} | {'yes' if b.holds else '**no**'} |")
+            out.append(f"| {_cell(b.name)} | {_band_value(b)} | {b.wanted} | {_verdict(b, comparable)} |")
     return "\n".join(out) + "\n"
 
 
@@ -251,10 +260,11 @@ def csv_text(m: Mapping[str, Mapping[str, Any]]) -> str:
     return buf.getvalue()
 
 
-def write(m: Mapping[str, Mapping[str, Any]], out: Path, title: str = "Table I", note: str = "") -> list[Path]:
+def write(m: Mapping[str, Mapping[str, Any]], out: Path, title: str = "Table I", note: str = "",
+          comparable: bool = True) -> list[Path]:
     out.mkdir(parents=True, exist_ok=True)
     files = []
-    for name, text in (("table.md", markdown(m, title, note)), ("table.csv", csv_text(m))):
+    for name, text in (("table.md", markdown(m, title, note, comparable)), ("table.csv", csv_text(m))):
         tmp = out / f".{name}.part"
         tmp.write_text(text, encoding="utf-8")
         os.replace(tmp, out / name)

@@ -64,6 +64,8 @@ from .sweep import Progress
 from .sweep_schema import nest
 
 #: Forward-difference step of the Jacobian, as a fraction of each parameter's bounds.
+#: The scenario fragment of the identified values, in the calibration's folder.
+CALIBRATED_NAME = "calibrated.yaml"
 FD_STEP = 1e-3
 #: The residual of every sample at a point whose run failed: a loss far above any fit's.
 BAD_RESIDUAL = 1e3
@@ -149,15 +151,15 @@ def metrics_problem(cal: Calibration, source: Path, fmu_dir: str) -> dict[str, A
     targets = []
     for i, target in enumerate(cal.targets or []):
         base_where: sc.Where = {}
-        data = sc._read(source.parent / target.scenario, base_where)
-        data = sc._merge(sc._merge(data, CALIBRATION_OUTPUT), nest(target.overrides))
-        data = sc._merge(data, {"bench": dict(cal.bench)})
+        data = sc.read(source.parent / target.scenario, base_where)
+        data = sc.merge(sc.merge(data, CALIBRATION_OUTPUT), nest(target.overrides))
+        data = sc.merge(data, {"bench": dict(cal.bench)})
         label = f"targets.{i} ({target.scenario})"
         start = start_point(cal)
         # the start point, and each choice's every value there: a value a scenario refuses is named now
         for point in [start, *({**start, k: v} for k, values in cal.choices.items() for v in values)]:
             try:
-                sc.from_data(sc._merge(data, nest(applied(point, cal.relative, data.get("bench", {})))),
+                sc.from_data(sc.merge(data, nest(applied(point, cal.relative, data.get("bench", {})))),
                              base_where, str(source.parent / target.scenario))
             except sc.ScenarioError as exc:
                 raise CalibrationError(f"{exc} [{label}]") from None
@@ -282,7 +284,7 @@ def _metric_residuals(problem: dict[str, Any], point: dict[str, float]) -> tuple
     residuals, achieved, runs = [], [], {}
     for target in problem["targets"]:
         model_point = applied(point, problem.get("relative", {}), target["data"].get("bench", {}))
-        data = sc._merge(target["data"], nest(model_point))
+        data = sc.merge(target["data"], nest(model_point))
         sensing = data.get("sensing", {})
         lo, hi = sc.l_range(sensing)
         if sensing.get("mode", "differentiator") == "differentiator" and not lo <= sensing.get("L", lo) <= hi:
@@ -666,13 +668,14 @@ def calibrated_fragment(result: CalibrationResult) -> str:
         # whose bench differs (another friction model, another temperature) it is still that bench
         known = {name: row.start for name, row in sc.BENCH_ROWS.items()
                  if not name.endswith("_start")} | known
-    named = {key: {v: k for k, v in values.items()} for key, values in sc._NAMED.items()}
+    named = {key: {v: k for k, v in values.items()} for key, values in sc.NAMED.items()}
     bench = {k: (named[k][int(v)] if k in named and not isinstance(v, str) else v) for k, v in known.items()}
-    fragment = sc._merge({"bench": bench}, nest(result.values or result.parameters))
+    fragment = sc.merge({"bench": bench}, nest(result.values or result.parameters))
     what = f"the trace {cal.trace}" if cal.trace is not None else "the target metrics"
     head = (f"# Identified by `cosim calibrate` ({cal.optimizer.method}, {result.status}, loss {result.loss:.6g})\n"
             f"# from {what} of calibration {cal.name!r}. A scenario takes these values with\n"
-            f"# `extends: [its_base.yaml, <this file>]`.\n")
+            f"# `extends: [its_base.yaml, {CALIBRATED_NAME}]` beside this file, its base a path or a\n"
+            f"# shipped scenario's name (paper/switching.yaml).\n")
     return head + yaml.safe_dump(fragment, sort_keys=False)
 
 
@@ -683,7 +686,7 @@ def write_outputs(result: CalibrationResult, problem: dict[str, Any], out: Path)
     atomic_write(files[0], json.dumps(result.as_json(), indent=2, allow_nan=False) + "\n")
     if not result.ok:
         return files
-    files.append(out / "calibrated.yaml")
+    files.append(out / CALIBRATED_NAME)
     atomic_write(files[-1], calibrated_fragment(result))
     files.append(calibration_figures.fit(result, problem, out / "fit.png"))
     files.append(calibration_figures.convergence(result, out / "convergence.png"))

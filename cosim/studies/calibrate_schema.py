@@ -57,7 +57,7 @@ class CalibrationError(sc.ScenarioError):
 Bounds = Annotated[list[float], Field(min_length=2, max_length=2, description="[lo, hi]")]
 
 
-class Optimizer(sc._Strict):
+class Optimizer(sc.Strict):
     """The search: SciPy's bounded trust region or CMA-ES, with a budget of FMU evaluations."""
 
     method: Literal["least_squares", "cma"] = "least_squares"
@@ -73,7 +73,7 @@ class Optimizer(sc._Strict):
     )
 
 
-class MetricGoal(sc._Strict):
+class MetricGoal(sc.Strict):
     """One target metric: a value to reach or a band to fall into, with its weight and scale."""
 
     target: float | None = None
@@ -101,7 +101,7 @@ class MetricGoal(sc._Strict):
         return abs(self.target) or 1.0
 
 
-class Target(sc._Strict):
+class Target(sc.Strict):
     """A scenario run in metrics mode and what its metrics should be."""
 
     name: str | None = Field(None, pattern=r"^[A-Za-z_][A-Za-z0-9_]*$",
@@ -125,7 +125,7 @@ class Relation(MetricGoal):
         return value
 
 
-class Calibration(sc._Strict):
+class Calibration(sc.Strict):
     """One calibration file; see the module docstring for the format."""
 
     name: str = Field(..., min_length=1, pattern=r"^[A-Za-z0-9_.\-]+$")

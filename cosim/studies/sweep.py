@@ -166,11 +166,12 @@ def expand(sweep: Sweep, where: sc.Where, source: str | Path) -> list[Run]:
     swept_points = points(sweep)
     for base in sweep.bases:
         base_where: sc.Where = {}
-        base_data = sc._read(folder / base, base_where)
+        # relative to the sweep file, else a shipped scenario's name, as extends: finds it
+        base_data = sc.read(sc.find_base(Path(source), base) or folder / base, base_where)
         run_where = {**base_where, **sweep_lines}
         for index, point in enumerate(swept_points):
-            data = sc._merge(sc._merge(base_data, SWEEP_OUTPUT_DEFAULTS), overrides)
-            data = sc._merge(data, nest(point))
+            data = sc.merge(sc.merge(base_data, SWEEP_OUTPUT_DEFAULTS), overrides)
+            data = sc.merge(data, nest(point))
             label = f"run {index} of {base}" + (f" ({_values(point)})" if point else "")
             try:
                 scenario = sc.from_data(data, run_where, str(folder / base))
@@ -178,7 +179,7 @@ def expand(sweep: Sweep, where: sc.Where, source: str | Path) -> list[Run]:
             except sc.ScenarioError as exc:
                 raise SweepError([f"{line} [{label}]" for line in exc.problems]) from None
             if names.setdefault(scenario.name, base) != base:
-                raise SweepError(f"{sc._locate(where, ('base',), str(source))}: base: {base} and "
+                raise SweepError(f"{sc.locate(where, ('base',), str(source))}: base: {base} and "
                                  f"{names[scenario.name]} are both named "
                                  f"{scenario.name!r}; the table tells bases apart by name")
             resolved = scenario.resolved()

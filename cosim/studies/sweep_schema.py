@@ -5,7 +5,7 @@ per problem. Its keys::
 
     name: robustness                   # the default output folder is results/sweeps/<name>/
     description: ...
-    base: [../paper/switching.yaml, ../paper/twisting.yaml]   # relative to this file
+    base: [../paper/switching.yaml, ../paper/twisting.yaml]   # relative to this file, else to the shipped scenarios/
     overrides:                         # scenario keys applied to every run (dotted or nested)
       duration: 10.0
     grid:                              # either a cartesian product of values ...
@@ -99,7 +99,7 @@ class Sweep(_Strict):
     name: str = Field(..., min_length=1, pattern=sc.NAME_PATTERN)
     description: str = ""
     base: str | Annotated[list[str], Field(min_length=1)] = Field(
-        ..., description="base scenario file(s), relative to the sweep file"
+        ..., description="base scenario file(s), relative to the sweep file or to the shipped scenarios/ folder"
     )
     overrides: dict[str, Any] = Field(default_factory=dict, description="scenario keys set in every run")
     grid: Annotated[dict[str, Annotated[list[Any], Field(min_length=1)]], Field(min_length=1)] | None = None
@@ -158,7 +158,7 @@ def check_path(dotted: str) -> str | None:
     for i, part in enumerate(parts):
         here = ".".join(parts[: i + 1])
         if part not in model.model_fields:
-            close = sc._close_match(part, model.model_fields)
+            close = sc.close_match(part, model.model_fields)
             hint = (f"did you mean {'.'.join((*parts[:i], close))!r}?" if close
                     else f"known: {', '.join(model.model_fields)}")
             return f"unknown scenario key {here!r}; {hint}"
@@ -168,7 +168,7 @@ def check_path(dotted: str) -> str | None:
                            else (sc.PID_PARAMETER_NAMES, "PID parameter"))
             if len(rest) == 1 and rest[0] in names:
                 return None
-            close = sc._close_match(rest[0], names) if len(rest) == 1 else None
+            close = sc.close_match(rest[0], names) if len(rest) == 1 else None
             hint = f"did you mean {f'{here}.{close}'!r}?" if close else f"known: {', '.join(names)}"
             return f"must name one {what}, {here}.<name>; {hint}"
         if here == "controller.params":
@@ -192,7 +192,7 @@ def nest(dotted: dict[str, Any]) -> dict[str, Any]:
         for part in head:
             node = node.setdefault(part, {})
         if isinstance(value, dict) and isinstance(node.get(last), dict):
-            node[last] = sc._merge(node[last], nest(value))
+            node[last] = sc.merge(node[last], nest(value))
         else:
             node[last] = nest(value) if isinstance(value, dict) else value
     return out
@@ -219,9 +219,10 @@ def _check_keys(sweep: Sweep, where: sc.Where, source: str) -> None:
         if key.split(".")[0] in _SET_BY_BASE:
             found.append((("overrides", key), f"{key.split('.')[0]} is set by the base scenario"))
     for i, base in enumerate(sweep.bases):
-        if not (Path(source).parent / base).is_file():
+        if sc.find_base(Path(source), base) is None:
             path = ("base",) if isinstance(sweep.base, str) else ("base", str(i))
-            found.append((path, f"no such scenario file {base!r} (relative to the sweep file)"))
+            found.append((path, f"no such scenario file {base!r} (relative to the sweep file or to the "
+                                "shipped scenarios/ folder)"))
     if found:
         raise SweepError(sc.error_lines(found, where, source))
 

@@ -408,3 +408,27 @@ def test_cosim_run_without_figures_leaves_no_drawing_process(tmp_path):
         except OSError:
             pass  # a process that ended meanwhile
     assert not mine  # the drawing process ended with the run
+
+
+def test_the_busiest_window_is_found_whatever_the_chunks():
+    from cosim.reports.plots import BusiestWindow
+
+    rng = np.random.default_rng(7)
+    n, length = 10_000, 500
+    alpha = np.ones(n)
+    alpha[3000:3500:7] = 0.0  # window 6 switches most (two changes per zero)
+    alpha[8000:8500:50] = 0.0
+    time = np.arange(n) * 2e-4
+    for cuts in ([n], [*sorted(rng.choice(np.arange(1, n), 40, replace=False).tolist()), n]):
+        window, k = BusiestWindow("alpha", length), 0
+        for end in cuts:
+            window.add(k, {"time": time[k:end], "alpha": alpha[k:end]})
+            k = end
+        k0, t, values = window.best
+        assert k0 == 3000 and np.array_equal(values, alpha[3000:3500]) and np.array_equal(t, time[3000:3500])
+        assert window.best_changes == np.count_nonzero(np.diff(alpha[3000:3500]))
+        env = window.envelope(20_000)
+        assert env.columns == 500 and np.array_equal(env.mean("alpha"), alpha[3000:3500])
+    flat = BusiestWindow("alpha", length)
+    flat.add(0, {"time": time, "alpha": np.ones(n)})
+    assert flat.envelope(20_000) is None

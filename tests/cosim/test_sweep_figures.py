@@ -138,3 +138,31 @@ def test_only_a_run_and_a_sweep_fork_a_drawing_process(tmp_path):
     assert in_a_new_interpreter("which_commands_fork", tmp_path) == {
         "validate x.yaml": False, "sweep --help": False, "": False, "calibrate c.yaml": False,
         "sweep s.yaml": True, "run": True}
+
+
+def test_the_front_labels_stay_in_the_axes_and_apart(tmp_path, monkeypatch):
+    """Twelve front points crowded at the top left and reaching the right edge (the eps-bands
+    sweep's shape): every label drawn inside the axes, none over another."""
+    energy = np.geomspace(1.0, 400.0, 12)
+    error = np.concatenate([np.geomspace(1e-2, 8e-3, 8), np.geomspace(7e-3, 1e-4, 4)])
+    rows = [{"base": "paper-switching", "status": "ok", "energy": float(x), "mean_abs_error": float(y),
+             "std_u": 1.0, "mean_alpha": 0.5, "controller.eps_s": 0.001 * (i + 1), "controller.eps_sd": 0.9 * (i + 1)}
+            for i, (x, y) in enumerate(zip(energy, error, strict=True))]
+    data = sf.SweepFigures("crowded", rows, ("controller.eps_s", "controller.eps_sd"), grid=True)
+    kept = {}
+    original = sf._label_points
+
+    def spy(fig, ax, points, labels):
+        kept["texts"] = original(fig, ax, points, labels)
+        kept["fig"], kept["ax"] = fig, ax
+        return kept["texts"]
+
+    monkeypatch.setattr(sf, "_label_points", spy)
+    sf.pareto(data, tmp_path)
+    renderer = kept["fig"].canvas.get_renderer()
+    axes = kept["ax"].get_window_extent(renderer)
+    boxes = [t.get_window_extent(renderer) for t in kept["texts"]]
+    assert len(boxes) == 12
+    for i, box in enumerate(boxes):
+        assert axes.x0 <= box.x0 and box.x1 <= axes.x1 and axes.y0 <= box.y0 and box.y1 <= axes.y1, i
+        assert not any(box.overlaps(other) for other in boxes[:i]), i

@@ -19,14 +19,16 @@ model:
    ``-std=c99 -Wall -Wextra -Wpedantic -Werror``, so the shipped sources are clean under the flags
    another tool would use, and with ``-O2 -fPIC -ffp-contract=off`` (no fused multiply-add: results reproducible);
 3. the FMU is zipped reproducibly (sorted entries, fixed timestamps) with
-   ``modelDescription.xml``, ``binaries/linux64/<id>.so``, ``sources/`` (every C file and header,
-   so that FMPy's ``compile`` rebuilds it) and ``documentation/index.html``.
+   ``modelDescription.xml``, ``binaries/linux64/<id>.so``, ``binaries/win64/<id>.dll`` where the
+   MinGW-w64 cross compiler is installed (the same sources and flags, :mod:`fmu_plant.platforms`),
+   ``sources/`` (every C file and header, so that FMPy's ``compile`` rebuilds it) and
+   ``documentation/index.html``.
 
 The build is cached: a content hash of everything an FMU depends on (:func:`source_files`: the C
 it ships and every module of the project its build runs, its docstrings included; the versions of
 CasADi, NumPy, docutils and Python; the compiler command, version and flags) is stored beside the
 FMU; when it matches, the FMU is reused. ``CC`` selects the compiler (default ``cc``,
-then ``gcc``, then ``clang``).
+then ``gcc``, then ``clang``), ``CC_WIN64`` the cross compiler (:mod:`fmu_plant.platforms`).
 
 ``modelDescription.xml`` carries the package's version and license (its installed metadata), the
 author and a ``generationDateAndTime``: ``SOURCE_DATE_EPOCH`` when set (the reproducible-builds
@@ -57,7 +59,7 @@ from pathlib import Path
 
 import fmpy
 
-from . import codegen, handwritten
+from . import codegen, handwritten, platforms
 from .bench_model import bench
 from .model import ModelDefinition
 from .pid_model import load_pid
@@ -185,25 +187,29 @@ def provenance(recipe: Recipe) -> codegen.Provenance:
 def content_hash(recipe: Recipe, cc: str) -> str:
     """SHA-256 of everything the FMU of ``recipe`` depends on: its files (:func:`source_files`, each
     by its path in the checkout), the versions of the libraries whose output goes into it
-    (:data:`LIBRARIES`) and of Python, the compiler command, its version and flags, the platform and
-    the FMU's provenance."""
+    (:data:`LIBRARIES`) and of Python, the compiler command, its version and flags, the platform, each
+    cross-compiled platform's compiler, version and link flags, and the FMU's provenance."""
     h = hashlib.sha256()
     for f in source_files(recipe):
         name = f.relative_to(CHECKOUT).as_posix() if f.is_relative_to(CHECKOUT) else f.name
         h.update(name.encode() + b"\0" + f.read_bytes() + b"\0")
     info = provenance(recipe)
+    cross = [f"{p.name} {p.cc} {compiler_version(p.cc)} {platforms.runtime_version(p.cc)} {' '.join(p.link_flags)}"
+             for p in platforms.cross()]
     # the date too: a touched source is a rebuild, so that a cached FMU is the bytes a build gives
     for extra in (*(metadata.version(lib) for lib in LIBRARIES), platform.python_version(), cc,
                   compiler_version(cc), " ".join(COMMON_FLAGS + WRAPPER_FLAGS), sys.platform,
-                  info.version, info.license, info.generation_date):
+                  info.version, info.license, info.generation_date, *cross):
         h.update(extra.encode() + b"\0")
     return h.hexdigest()
 
 
-def compile_binary(cc: str, sources: Path, target: Path, model_id: str) -> None:
-    """Compile ``sources/`` into the shared library ``target``."""
-    obj_dir = sources.parent / "obj"
-    obj_dir.mkdir(exist_ok=True)
+def compile_binary(cc: str, sources: Path, target: Path, model_id: str,
+                   link_flags: tuple[str, ...] = ("-shared",)) -> None:
+    """Compile ``sources/`` into the shared library ``target`` (for another platform: its
+    compiler ``cc`` and ``link_flags``, :mod:`fmu_plant.platforms`)."""
+    obj_dir = sources.parent / "obj" / target.parent.name
+    obj_dir.mkdir(parents=True, exist_ok=True)
     eq_o, wrap_o = obj_dir / "equations.o", obj_dir / "wrapper.o"
     cc_cmd = cc.split()
     _run([*cc_cmd, *COMMON_FLAGS, *WRAPPER_FLAGS, "-c", str(sources / f"{model_id}_equations.c"), "-o", str(eq_o)],
@@ -211,7 +217,17 @@ def compile_binary(cc: str, sources: Path, target: Path, model_id: str) -> None:
     _run([*cc_cmd, *COMMON_FLAGS, *WRAPPER_FLAGS, "-I", str(sources), "-c",
           str(sources / codegen.WRAPPER_SOURCE.name), "-o", str(wrap_o)], f"the FMI wrapper of {model_id}")
     target.parent.mkdir(parents=True, exist_ok=True)
-    _run([*cc_cmd, "-shared", "-o", str(target), str(wrap_o), str(eq_o), "-lm"], f"the library of {model_id}")
+    _run([*cc_cmd, *link_flags, "-o", str(target), str(wrap_o), str(eq_o), "-lm"], f"the library of {model_id}")
+    _check_binary(target, model_id)
+
+
+def _check_binary(target: Path, model_id: str) -> None:
+    """Refuse a library that does not export the FMI 2.0 API (a DLL: or that needs non-system DLLs)."""
+    if target.suffix == ".dll":
+        problem = platforms.check_dll(target)
+        if problem:
+            raise BuildError(f"the win64 library of {model_id} would not load in a Windows tool: {problem}")
+        return
     try:
         ctypes.CDLL(str(target.resolve())).fmi2Instantiate  # noqa: B018 - the check is the lookup
     except (OSError, AttributeError) as e:
@@ -254,6 +270,7 @@ def build_fmu(recipe: Recipe, out_dir: Path, force: bool = False) -> Path:
             return fmu
         log.info("building %s.fmu into %s (%s)", model_id, out_dir,
                  "forced: the cache is not used" if force else "once: it is cached")
+        platforms.say_how_to_add_win64()
         work = Path(tempfile.mkdtemp(prefix=f".{model_id}-", dir=out_dir))
         try:
             _build_in(recipe, cc, work, fmu)
@@ -274,10 +291,14 @@ def _build_handwritten_in(recipe: Recipe, cc: str, root: Path) -> handwritten.Ha
     handwritten.generate(model, sources, provenance(recipe))
     for name in FMI_HEADERS:
         shutil.copy(FMI_HEADER_DIR / name, sources / name)
-    target = root / "binaries" / PLATFORM / f"{model_id}.so"
-    target.parent.mkdir(parents=True)
-    _run([*cc.split(), *COMMON_FLAGS, *WRAPPER_FLAGS, "-shared", "-I", str(sources), "-o", str(target),
-          str(sources / handwritten.WRAPPER_SOURCE.name), "-lm"], f"the FMU {model_id}")
+    for target_platform in (platforms.native(cc), *platforms.cross()):
+        target = target_platform.binary(root, model_id)
+        target.parent.mkdir(parents=True)
+        _run([*target_platform.cc.split(), *COMMON_FLAGS, *WRAPPER_FLAGS, *target_platform.link_flags, "-I",
+              str(sources), "-o", str(target), str(sources / handwritten.WRAPPER_SOURCE.name), "-lm"],
+             f"the FMU {model_id} ({target_platform.name})")
+        if target.suffix == ".dll":
+            _check_binary(target, model_id)
     return model
 
 
@@ -299,6 +320,8 @@ def _build_in(recipe: Recipe, cc: str, work: Path, fmu: Path) -> None:
     for name in FMI_HEADERS:
         shutil.copy(FMI_HEADER_DIR / name, sources / name)
     compile_binary(cc, sources, root / "binaries" / PLATFORM / f"{model_id}.so", model_id)
+    for cross in platforms.cross():
+        compile_binary(cross.cc, sources, cross.binary(root, model_id), model_id, cross.link_flags)
     (root / "documentation").mkdir()
     (root / "documentation" / "index.html").write_text(_documentation_html(model))
     shutil.rmtree(sources.parent / "obj", ignore_errors=True)

@@ -442,7 +442,7 @@ def test_fmu_compliance_checker_on_the_win64_binaries(win64_fmus, wine, tmp_path
     checker = os.environ.get("FMU_COMPLIANCE_CHECKER_WIN64") or shutil.which("fmuCheck.win64.exe")
     if not checker:
         pytest.skip("the FMU Compliance Checker for win64 is not installed (fmuCheck.win64.exe on PATH or "
-                    "$FMU_COMPLIANCE_CHECKER_WIN64); docs/model.md §3 says how to cross-build it")
+                    "$FMU_COMPLIANCE_CHECKER_WIN64); tools/build-fmu-checker-win64.sh cross-builds it")
     unzipped = tmp_path / "fmu"
     unzipped.mkdir()
     proc = wine([checker, "-k", interface, "-h", "2e-4", "-s", "0.2", "-l", "4", "-o",

@@ -15,8 +15,9 @@ outputs bit for bit.
 builds ``linux64`` only. The DLL is linked with the compiler's runtime static (``-static
 -static-libgcc``), so that it imports only DLLs every Windows has (:data:`SYSTEM_DLLS`: KERNEL32
 and the C runtime msvcrt, or the UCRT), stripped (``-s``: MinGW's runtime objects carry debug
-information) and without the link time in its header (``--no-insert-timestamp``), so that the same
-sources give the same bytes. :func:`check_dll` reads its export and import tables (a small
+information), without the link time in its header (``--no-insert-timestamp``) and with the
+linker's default image base (its automatic one hashes the output's full path; Windows relocates a
+DLL anyway), so that the same sources give the same bytes wherever they are built. :func:`check_dll` reads its export and import tables (a small
 reader of the PE format, :func:`pe_tables`) and the build refuses a DLL that does not export the
 FMI 2.0 API or needs a DLL Windows does not have.
 """
@@ -62,7 +63,8 @@ def native(cc: str) -> Platform:
 
 
 #: Link options of the win64 DLL (see the module's docstring).
-WIN64_LINK_FLAGS = ("-shared", "-static", "-static-libgcc", "-s", "-Wl,--no-insert-timestamp")
+WIN64_LINK_FLAGS = ("-shared", "-static", "-static-libgcc", "-s", "-Wl,--no-insert-timestamp",
+                    "-Wl,--disable-auto-image-base")
 
 
 def cross_compiler() -> str | None:

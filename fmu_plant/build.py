@@ -194,6 +194,9 @@ def content_hash(recipe: Recipe, cc: str) -> str:
         name = f.relative_to(CHECKOUT).as_posix() if f.is_relative_to(CHECKOUT) else f.name
         h.update(name.encode() + b"\0" + f.read_bytes() + b"\0")
     info = provenance(recipe)
+    missing_cross_compiler = platforms.unavailable()
+    if missing_cross_compiler:
+        raise BuildError(missing_cross_compiler)
     cross = [f"{p.name} {p.cc} {compiler_version(p.cc)} {platforms.runtime_version(p.cc)} {' '.join(p.link_flags)}"
              for p in platforms.cross()]
     # the date too: a touched source is a rebuild, so that a cached FMU is the bytes a build gives

@@ -7,7 +7,7 @@ Each binary compiles the same generated ``sources/`` with the same flags
 (:data:`fmu_plant.build.COMMON_FLAGS` and ``WRAPPER_FLAGS``: ``-O2 -ffp-contract=off`` and
 the strict warnings); only the compiler and the link step differ (:class:`Platform`). The
 portable functions (docs/model.md §5.1) make the two binaries compute the same bits:
-tests/fmu/test_win64.py runs both through one C driver, the DLL under Wine, and compares their
+tests/fmu/test_platforms.py runs both through one C driver, the DLL under Wine, and compares their
 outputs bit for bit.
 
 ``win64`` is cross-compiled by MinGW-w64 (Debian's ``gcc-mingw-w64-x86-64``, the command
@@ -15,11 +15,12 @@ outputs bit for bit.
 builds ``linux64`` only. The DLL is linked with the compiler's runtime static (``-static
 -static-libgcc``), so that it imports only DLLs every Windows has (:data:`SYSTEM_DLLS`: KERNEL32
 and the C runtime msvcrt, or the UCRT), stripped (``-s``: MinGW's runtime objects carry debug
-information), without the link time in its header (``--no-insert-timestamp``) and with the
+information), without the link time in its header (``--no-insert-timestamp``) and at the
 linker's default image base (its automatic one hashes the output's full path; Windows relocates a
-DLL anyway), so that the same sources give the same bytes wherever they are built. :func:`check_dll` reads its export and import tables (a small
-reader of the PE format, :func:`pe_tables`) and the build refuses a DLL that does not export the
-FMI 2.0 API or needs a DLL Windows does not have.
+DLL anyway), so that the same sources give the same bytes wherever they are built.
+:func:`check_dll` reads its export and import tables (a small reader of the PE format,
+:func:`pe_tables`), and the build refuses a DLL that does not export the FMI 2.0 API or needs a
+DLL Windows does not have. This module imports nothing of the project: the build calls it.
 """
 
 from __future__ import annotations
@@ -68,17 +69,20 @@ WIN64_LINK_FLAGS = ("-shared", "-static", "-static-libgcc", "-s", "-Wl,--no-inse
 
 
 def cross_compiler() -> str | None:
-    """The win64 cross compiler: ``$CC_WIN64`` if set (empty: none), else :data:`MINGW_CC` if on ``PATH``."""
+    """The win64 cross compiler: ``$CC_WIN64`` if set (empty: none; :func:`unavailable` says whether
+    it is there), else :data:`MINGW_CC` if on ``PATH``."""
     cc = os.environ.get("CC_WIN64")
     if cc is None:
         return MINGW_CC if shutil.which(MINGW_CC) else None
-    if not cc.strip():
-        return None
-    if shutil.which(cc.split()[0]) is None:
-        from .build import BuildError
+    return cc if cc.strip() else None
 
-        raise BuildError(f"the win64 cross compiler CC_WIN64={cc!r} was not found; install it or unset CC_WIN64")
-    return cc
+
+def unavailable() -> str | None:
+    """Why the cross compiler ``$CC_WIN64`` asks for cannot be run (one line), or None."""
+    cc = cross_compiler()
+    if cc and shutil.which(cc.split()[0]) is None:
+        return f"the win64 cross compiler CC_WIN64={cc!r} was not found; install it or unset CC_WIN64"
+    return None
 
 
 @lru_cache(maxsize=4)

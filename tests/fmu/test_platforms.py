@@ -34,6 +34,7 @@ import numpy as np
 import pytest
 from fmpy import extract, read_model_description, simulate_fmu
 
+from cosim.fmus import build_all
 from fmu_plant import build, platforms
 
 from .conftest import INSTALL_SCRIPT, ROOT
@@ -74,7 +75,7 @@ def win64_fmus() -> dict[str, Path]:
     why = _install_attempt()
     if platforms.cross_compiler() is None:
         pytest.skip(f"MinGW-w64 ({platforms.MINGW_CC}) is not installed: {why}")
-    return build.build_all(ROOT / "build" / "fmus")
+    return build_all(ROOT / "build" / "fmus")
 
 
 @pytest.fixture(scope="session")
@@ -423,7 +424,7 @@ def test_without_the_cross_compiler_the_build_is_linux64_only_and_says_once_how_
     build.log.addHandler(records)
     build.log.setLevel(logging.INFO)
     try:
-        linux_only = build.build_all(tmp_path, force=True)
+        linux_only = build_all(tmp_path, force=True)
     finally:
         build.log.removeHandler(records)
         build.log.setLevel(level)

@@ -356,10 +356,10 @@ def test_the_win64_dll_under_wine_gives_the_linux64_bits(driven, name):
     linux, windows = driven["linux64"][name], driven["win64"][name]
     assert len(windows) == len(linux) > 0
     plan = driven["plans"][name]
-    a, b = _values(linux, plan), _values(windows, plan)
+    a, b = (np.concatenate([_values(rows, plan), _values(rows, plan, "replay")]) for rows in (linux, windows))
     assert a.tobytes() == b.tobytes(), f"{name}: max |difference| {np.max(np.abs(a - b)):.3g}"
     assert [r for r in linux if isinstance(r, str)] == [r for r in windows if isinstance(r, str)]
-    print(f"{name}: {a.size} values over {len(a)} steps, bit-identical")
+    print(f"{name}: {a.size} values over {len(a)} steps (the replay after fmi2SetFMUstate too), bit-identical")
 
 
 @pytest.mark.parametrize("platform", ["linux64", "win64"])

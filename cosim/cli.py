@@ -55,7 +55,7 @@ from .execution.ssp import SSPError, export_ssp, run_ssp  # noqa: E402
 from .fmus import build_all  # noqa: E402
 from .reports import index_page, table  # noqa: E402
 from .studies import sweep_schema  # noqa: E402
-from .studies.calibrate_schema import load_calibration, read_trace  # noqa: E402
+from .studies.calibrate_schema import checked_trace, load_calibration  # noqa: E402
 
 for _sig, _handler in _STARTING.items():
     signal.signal(_sig, _handler)
@@ -404,7 +404,7 @@ def _validate_yaml(path: Path) -> int:
     if kind == "calibration":
         cal, _ = load_calibration(path)
         if cal.trace is not None:
-            read_trace(path.parent / cal.trace, list(cal.fit))
+            checked_trace(cal, path.parent / cal.trace)  # calibrate's own checks: valid here is runnable
         print(f"{path}: a valid calibration, {len(cal.parameters)} parameters "
               f"({'trace' if cal.trace is not None else 'metrics'} mode)")
     elif kind == "sweep":
@@ -475,6 +475,35 @@ def cmd_schema(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+#: What one worker of a local cluster needs: a share of a core, and about this much memory (measured:
+#: about 26 MB a worker process before it loads the bench, 90-110 MB once it runs; with margin).
+WORKER_BYTES = 160 * 2**20
+WORKERS_PER_CORE = 4
+
+
+def _available_bytes() -> int | None:
+    """The memory the kernel says is available (Linux's MemAvailable), or None where unknown."""
+    try:
+        with open("/proc/meminfo", encoding="ascii") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    return None
+
+
+def max_local_workers() -> tuple[int, str]:
+    """The most workers a local cluster of this machine can serve, and why: its cores and memory."""
+    cores = os.cpu_count() or 1
+    limit, why = WORKERS_PER_CORE * cores, f"{cores} cores ({WORKERS_PER_CORE} workers a core at most)"
+    free = _available_bytes()
+    if free is not None and free // WORKER_BYTES < limit:
+        limit = max(1, free // WORKER_BYTES)
+        why = f"{free / 2**30:.1f} GiB of memory available ({WORKER_BYTES // 2**20} MiB a worker)"
+    return limit, why
+
+
 def _check_dask_options(args: argparse.Namespace) -> None:
     if args.workers is not None and args.workers < 1:
         raise CliError(f"cosim {args.command}: --workers must be at least 1 (got {args.workers})")
@@ -482,6 +511,22 @@ def _check_dask_options(args: argparse.Namespace) -> None:
         raise CliError(f"cosim {args.command}: give either --in-process or --scheduler, not both")
     if not args.timeout > 0:
         raise CliError(f"cosim {args.command}: --timeout must be > 0 (got {args.timeout})")
+    if args.workers is not None and not args.scheduler and not args.in_process:
+        limit, why = max_local_workers()
+        if args.workers > limit:
+            raise CliError(f"cosim {args.command}: --workers {args.workers}: a local cluster on this machine "
+                           f"serves at most {limit} ({why}); for more, start workers elsewhere and give --scheduler")
+    if args.scheduler:
+        # deferred: Dask's distributed, about 0.25 s, loaded by the sweep and the calibration anyway
+        from distributed.comm.addressing import parse_address, parse_host_port
+
+        try:
+            scheme, location = parse_address(args.scheduler)
+            if scheme in ("tcp", "tls"):
+                parse_host_port(location)
+        except (ValueError, TypeError) as exc:
+            raise CliError(f"cosim {args.command}: --scheduler {args.scheduler!r}: not a Dask scheduler address "
+                           f"(tcp://host:8786): {exc}") from None
 
 
 def _add_dask_options(p: argparse.ArgumentParser) -> None:

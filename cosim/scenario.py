@@ -784,12 +784,23 @@ def problems(exc: ValidationError, model: Any) -> list[tuple[tuple[str, ...], st
     return list(out.items())
 
 
+#: A key as a scenario, sweep or calibration writes one (or a list index): shown in a message as it
+#: is. Anything else is some other file's text (a YAML file can be any file a key names), never shown.
+KEY_TEXT = re.compile(r"[A-Za-z_][A-Za-z0-9_.\-]{0,63}|\d{1,6}")
+
+
+def shown_key(part: str) -> str:
+    """``part`` of a key path as a message shows it: itself if it reads as a key, else a placeholder."""
+    return part if KEY_TEXT.fullmatch(part) else "(a line that is not a key)"
+
+
 def error_lines(found: list[tuple[tuple[str, ...], str]], where: Where, source: str) -> list[str]:
-    """``file:line: key.path: message`` for each problem, in the order of the files' lines."""
+    """``file:line: key.path: message`` for each problem, in the order of the files' lines. A key
+    that is not a key's text is not quoted (:func:`shown_key`): the file is named with the line."""
     located = []
     for loc, message in found:
         place = where.get(_known_prefix(where, loc), (source, 0))  # sorted by file, then line
-        key = ".".join(loc) if loc else "(top level)"
+        key = ".".join(shown_key(str(p)) for p in loc) if loc else "(top level)"
         located.append((place, f"{locate(where, loc, source)}: {key}: {message}"))
     return [text for _, text in sorted(located, key=lambda item: item[0])]
 

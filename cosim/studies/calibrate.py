@@ -58,7 +58,7 @@ from ..execution.run import OutputError, check_output_folder
 from ..execution.slaves import DirectFMUSlave
 from ..fmus import build_all
 from ..reports import calibration_figures, table
-from .calibrate_schema import Calibration, CalibrationError, checked_bench, load_calibration, read_trace
+from .calibrate_schema import Calibration, CalibrationError, checked_bench, checked_trace, load_calibration
 from .cluster import ClusterError, Pool, fmu_folder, open_pool, run_batch
 from .sweep import Progress
 from .sweep_schema import nest
@@ -129,8 +129,6 @@ class CalibrationResult:
 
 def trace_problem(cal: Calibration, columns: dict[str, np.ndarray], source: str, fmu_dir: str) -> dict[str, Any]:
     """Trace mode's plain data: the held inputs, the measured columns, their spreads, the bench."""
-    if cal.start_samples >= columns["time"].size:
-        raise CalibrationError(f"{source}: start_samples ({cal.start_samples}) leaves no sample to fit")
     start = {START_VALUES[name]: float(np.mean(values[: cal.start_samples]))
              for name, values in columns.items() if name in START_VALUES}
     try:
@@ -583,7 +581,7 @@ def run_calibration(
     """
     path = Path(path)
     cal, _ = load_calibration(path)
-    columns = read_trace(path.parent / cal.trace, list(cal.fit)) if cal.trace is not None else None
+    columns = checked_trace(cal, path.parent / cal.trace) if cal.trace is not None else None
     out = Path(out_dir) if out_dir is not None else Path("results") / "calibrations" / cal.name
     fmus = build_all(fmu_dir) if fmu_dir is not None else build_all()
     built = str(Path(fmus["ElectropneumaticBench"]).resolve().parent)

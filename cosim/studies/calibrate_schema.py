@@ -27,7 +27,9 @@ value without such a range must stay inside the bench's own domain at both bound
 
 from __future__ import annotations
 
+import re
 import warnings
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
@@ -39,6 +41,10 @@ from fmu_plant import physics as ph
 from .. import scenario as sc
 from ..reports import table
 from .sweep_schema import check_path
+
+#: A column name of a trace header; the first line's length read at most.
+COLUMN_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_.]*")
+MAX_HEADER_CHARS = 4096
 
 #: Trace columns that can be fitted: the bench FMU's outputs a bench's sensors measure.
 FIT_COLUMNS = ("y", "p_P", "p_N", "p_P_load", "p_N_load", "F_ext")
@@ -324,8 +330,9 @@ def read_trace(path: Path, fit: list[str]) -> dict[str, np.ndarray]:
     and whichever start values (``y``, pressures) it has. Raises :class:`CalibrationError`."""
     source = str(path)
     try:
-        with path.open(encoding="utf-8") as f:
-            header = [name.strip() for name in f.readline().split(",")]
+        # utf-8-sig: a byte-order mark (a CSV saved by Excel) is not part of the first column's name
+        with path.open(encoding="utf-8-sig") as f:
+            header = [name.strip() for name in f.readline(MAX_HEADER_CHARS).split(",")]
             with warnings.catch_warnings():  # no row at all: said below in one line, not as a warning
                 warnings.filterwarnings("ignore", "loadtxt: input contained no data", UserWarning)
                 table = np.loadtxt(f, delimiter=",", ndmin=2)
@@ -334,7 +341,14 @@ def read_trace(path: Path, fit: list[str]) -> dict[str, np.ndarray]:
     except UnicodeDecodeError as exc:
         raise CalibrationError(f"{source}: not a UTF-8 text file (byte {exc.start})") from None
     except ValueError as exc:
-        raise CalibrationError(f"{source}: not a CSV table of numbers: {exc}") from None
+        # numpy's message quotes the line: the file's contents stay out of the message (it may be
+        # any file the YAML names), only where it failed
+        where = re.search(r"at row (\d+)", str(exc))
+        row = f":{int(where.group(1)) + 2}" if where else ""
+        raise CalibrationError(f"{source}{row}: not a CSV table of numbers under a header of column names") from None
+    if not all(COLUMN_NAME.fullmatch(name) for name in header):
+        raise CalibrationError(f"{source}:1: the first line is not a CSV header of column names "
+                               f"(time, u, u_load, {', '.join(FIT_COLUMNS)})")
     if len(set(header)) != len(header):
         raise CalibrationError(f"{source}:1: a column is named twice in the header")
     needed = [*INPUT_COLUMNS, *fit]
@@ -370,4 +384,42 @@ def read_trace(path: Path, fit: list[str]) -> dict[str, np.ndarray]:
     for name in fit:
         if not np.ptp(columns[name]) > 0:
             raise CalibrationError(f"{source}: column {name} is constant: there is nothing to fit in it")
+    return columns
+
+
+def sample_problem(columns: dict[str, np.ndarray], bench: Mapping[str, Any]) -> str | None:
+    """Where a measured trace leaves what the bench can be (every sample, not the first only), as
+    ``row: column: why``, or ``None``: the position inside the end stops (``|y| <= y_stop``, 5 %
+    for the sensor's noise), the commands inside ``+-u_max``, the pressures absolute, in Pa,
+    between half the atmosphere and the supply (5 % of it for noise). Units are the usual mistake
+    (millimetres, bar): the message says which were meant."""
+    values = {**ph.bench_defaults(), **bench}
+    y_stop, u_max = float(values["y_stop"]), float(values["u_max"])
+    limits = {"y": (-1.05 * y_stop, 1.05 * y_stop, f"m, inside the end stops |y| <= y_stop = {y_stop:g} m"),
+              "u": (-u_max, u_max, f"V, inside +-u_max = {u_max:g} V"),
+              "u_load": (-u_max, u_max, f"V, inside +-u_max = {u_max:g} V")}
+    for name in ("p_P", "p_N", "p_P_load", "p_N_load"):
+        limits[name] = (0.5 * ph.P_ATM, 1.05 * ph.P_S, f"Pa absolute, between {0.5 * ph.P_ATM:g} and the supply "
+                                                       f"{ph.P_S:g} Pa")
+    for name, (lo, hi, meant) in limits.items():
+        if name not in columns:
+            continue
+        bad = np.flatnonzero((columns[name] < lo) | (columns[name] > hi))
+        if bad.size:
+            return (f"{bad[0] + 2}: column {name}: {columns[name][bad[0]]:.6g} is outside what the bench can give "
+                    f"({bad.size} of {columns[name].size} samples); values in {meant}")
+    return None
+
+
+def checked_trace(cal: Calibration, path: Path) -> dict[str, np.ndarray]:
+    """The measured trace of ``cal`` (file ``path``), with every check a calibration makes before it
+    runs (``cosim validate`` calls this too, so what it calls valid, calibrate takes): the file
+    (:func:`read_trace`), ``start_samples`` against its length, every sample against the bench."""
+    columns = read_trace(path, list(cal.fit))
+    if cal.start_samples >= columns["time"].size:
+        raise CalibrationError(f"{path}: start_samples ({cal.start_samples}) leaves no sample to fit "
+                               f"(the trace has {columns['time'].size})")
+    problem = sample_problem(columns, cal.bench)
+    if problem is not None:
+        raise CalibrationError(f"{path}:{problem}")
     return columns

@@ -1,0 +1,124 @@
+"""Issue 25's hostile inputs to calibrations and sweeps, each a case that failed before: impossible
+traces fitted with exit 0, validate calling valid what calibrate refuses, a byte-order mark, a
+file's contents quoted in a message, --workers without bound, a scheduler that is not an address."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+SYNTHETIC = ROOT / "scenarios" / "calibration" / "synthetic.csv"
+SECRET = "root:$y$j9T$SECRETHASHxyz$abc:19000:0:99999:7:::"
+
+
+def cosim(*args, cwd: Path, timeout: float = 300) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "cosim", *args], capture_output=True, text=True, cwd=cwd,
+                          timeout=timeout)
+
+
+def calibration(folder: Path, trace: str, extra: str = "") -> Path:
+    path = folder / "cal.yaml"
+    path.write_text(f"name: c\ntrace: {trace}\nfit: [y, p_P, p_N]\nparameters:\n  bench.F_c: [0.0, 150.0]\n"
+                    f"optimizer: {{method: least_squares, evaluations: 3}}\n{extra}")
+    return path
+
+
+def synthetic_rows(transform=None, rows: int = 400) -> str:
+    lines = SYNTHETIC.read_text().splitlines()
+    header, body = lines[0], lines[1:rows + 1]
+    if transform is not None:
+        names = header.split(",")
+        table = np.array([[float(x) for x in line.split(",")] for line in body])
+        transform(names, table)
+        body = [",".join(repr(float(x)) for x in row) for row in table]
+    return "\n".join([header, *body]) + "\n"
+
+
+def both_refuse(tmp_path: Path, expected: str) -> None:
+    """calibrate and validate refuse the file alike: exit 2, one line naming the file, nothing run."""
+    for args in (("calibrate", "cal.yaml", "--in-process", "--out", "out"), ("validate", "cal.yaml")):
+        proc = cosim(*args, cwd=tmp_path)
+        assert proc.returncode == 2, (args, proc.stdout, proc.stderr)
+        lines = proc.stderr.strip().splitlines()
+        assert len(lines) == 1 and expected in lines[0], (args, lines)
+        assert "Traceback" not in proc.stderr
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize(("what", "transform", "expected"), [
+    ("y in millimetres", lambda n, t: t.__setitem__((slice(None), n.index("y")), t[:, n.index("y")] * 1e3),
+     "column y"),
+    ("a command of +50 V", lambda n, t: t.__setitem__((slice(300, 301), n.index("u")), 50.0), "column u"),
+    ("pressures in bar", lambda n, t: [t.__setitem__((slice(None), n.index(c)), t[:, n.index(c)] * 1e-5)
+                                       for c in ("p_P", "p_N", "p_P_load", "p_N_load")], "column p_P"),
+])
+def test_every_sample_is_checked_against_the_bench(tmp_path, what, transform, expected):
+    (tmp_path / "trace.csv").write_text(synthetic_rows(transform))
+    calibration(tmp_path, "trace.csv")
+    both_refuse(tmp_path, expected)
+
+
+def test_a_later_sample_out_of_range_is_found_with_its_row(tmp_path):
+    def late(names, table):
+        table[350, names.index("y")] = 0.5  # 0.5 m on a 0.144 m stroke, at row 352 of the file
+
+    (tmp_path / "trace.csv").write_text(synthetic_rows(late))
+    calibration(tmp_path, "trace.csv")
+    both_refuse(tmp_path, "trace.csv:352: column y: 0.5 is outside what the bench can give")
+
+
+def test_validate_refuses_what_calibrate_refuses_start_samples(tmp_path):
+    (tmp_path / "trace.csv").write_text(synthetic_rows(rows=50 + 1))
+    calibration(tmp_path, "trace.csv", "start_samples: 200\n")
+    both_refuse(tmp_path, "start_samples (200) leaves no sample to fit")
+
+
+def test_a_byte_order_mark_is_accepted(tmp_path):
+    (tmp_path / "trace.csv").write_bytes(b"\xef\xbb\xbf" + synthetic_rows().encode())
+    calibration(tmp_path, "trace.csv")
+    proc = cosim("validate", "cal.yaml", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    assert "a valid calibration" in proc.stdout
+
+
+@pytest.mark.parametrize("kind", ["calibration trace", "sweep base", "scenario"])
+def test_a_file_that_is_not_what_it_should_be_is_named_never_quoted(tmp_path, kind):
+    secret = tmp_path / "shadow"
+    secret.write_text(f"{SECRET}\ndaemon:*:19000:0:99999:7:::\n")
+    if kind == "calibration trace":
+        calibration(tmp_path, str(secret))
+        args = ("calibrate", "cal.yaml", "--in-process")
+    elif kind == "sweep base":
+        (tmp_path / "sw.yaml").write_text(f"name: s\nbase: {secret}\ngrid:\n  controller.k1: [1.0]\n")
+        args = ("sweep", "sw.yaml", "--in-process")
+    else:
+        args = ("run", str(secret))
+    proc = cosim(*args, cwd=tmp_path)
+    assert proc.returncode == 2, proc.stderr
+    assert str(secret) in proc.stderr  # named, with the line
+    for fragment in ("SECRETHASH", "root:", "daemon", "99999"):
+        assert fragment not in proc.stderr + proc.stdout, proc.stderr
+
+
+def test_workers_beyond_the_machine_are_refused_with_why(tmp_path):
+    (tmp_path / "sw.yaml").write_text("name: s\nbase: paper/switching.yaml\noverrides: {duration: 0.2}\n"
+                                      "grid:\n  controller.k1: [2000.0]\n")
+    proc = cosim("sweep", "sw.yaml", "--workers", "150", cwd=tmp_path, timeout=60)
+    assert proc.returncode == 2
+    line = proc.stderr.strip()
+    assert line.count("\n") == 0 and "--workers 150" in line and "serves at most" in line
+    assert not (tmp_path / "results").exists()
+
+
+@pytest.mark.parametrize("address", ["not a url", "tcp://127.0.0.1", "tcp://host:port"])
+def test_a_scheduler_that_is_not_an_address_is_one_line(tmp_path, address):
+    (tmp_path / "sw.yaml").write_text("name: s\nbase: paper/switching.yaml\ngrid:\n  controller.k1: [2000.0]\n")
+    proc = cosim("sweep", "sw.yaml", "--scheduler", address, cwd=tmp_path, timeout=60)
+    assert proc.returncode == 2, proc.stderr
+    assert proc.stderr.strip().count("\n") == 0 and "not a Dask scheduler address" in proc.stderr
+    assert "Traceback" not in proc.stderr

@@ -39,59 +39,45 @@ from __future__ import annotations
 
 import importlib
 import inspect
-import math
 import traceback
 from collections.abc import Mapping
 from typing import Any
 
+from . import settings
 from .base import Controller
 from .laws import Continuous, ExponentPolicy, Linear, Switching, Twisting
-from .sensing import DIFFERENTIATOR_ORDERS, FILTER_ORDERS, SENSING_MODES, Sensing
+from .sensing import SENSING_MODES, Sensing
 from .sliding import SlidingModeController
 
-BUILTIN_TYPES = ("twisting", "linear", "switching", "continuous")
+BUILTIN_TYPES = settings.LAW_TYPES
 
-#: Defaults of the built-in laws' keys (docs/model.md §4). ``eps_s``/``eps_sd`` depend on the type: see
-#: :data:`EPS_DEFAULTS`.
-CONTROLLER_DEFAULTS: dict[str, float] = {
-    "k1": 3000.0,
-    "k2": 1500.0,
-    "lam": 15.0,
-    "k_alpha": 15.0,
-    "u_max": 10.0,
-}
+#: Defaults of the built-in laws' keys (docs/model.md §4, the table :mod:`controller.settings`).
+#: ``eps_s``/``eps_sd`` depend on the type: see :data:`EPS_DEFAULTS`.
+CONTROLLER_DEFAULTS: dict[str, float] = {p.name: p.value for p in settings.LAW_SETTINGS
+                                         if p.name not in ("eps_s", "eps_sd")}
 
 #: ``(eps_s, eps_sd)`` per type (docs/model.md §4); the types without bands use the switching values.
-EPS_DEFAULTS: dict[str, dict[str, float]] = {
-    "twisting": {"eps_s": 0.01, "eps_sd": 0.9},
-    "linear": {"eps_s": 0.01, "eps_sd": 0.9},
-    "switching": {"eps_s": 0.01, "eps_sd": 0.9},
-    "continuous": {"eps_s": 0.01, "eps_sd": 0.7},
-}
+EPS_DEFAULTS = settings.EPS_DEFAULTS
 
 #: Defaults of the ``sensing`` mapping (SI units).
 SENSING_DEFAULTS: dict[str, Any] = {
-    "mode": "differentiator",
-    "L": 1e3,
-    "order": 2,
-    "filter": 0,
-    "w_f": 1e3,
-    "y_noise": 0.0,
-    "y_quant": 0.0,
-    "p_noise": 0.0,
-    "p_quant": 0.0,
+    "mode": settings.DEFAULT_CHOICES["mode"],
+    "L": settings.ROWS["L"].value,
+    "order": settings.DEFAULT_CHOICES["order"],
+    "filter": settings.DEFAULT_CHOICES["filter"],
+    **{p.name: p.value for p in settings.SENSING_SETTINGS if p.name != "L"},
 }
 
 #: Everything a scenario schema needs, in one mapping.
 DEFAULTS: dict[str, Any] = {
-    "controller": {"type": "switching", **CONTROLLER_DEFAULTS, "eps": EPS_DEFAULTS},
+    "controller": {"type": settings.DEFAULT_CHOICES["type"], **CONTROLLER_DEFAULTS, "eps": EPS_DEFAULTS},
     "sensing": SENSING_DEFAULTS,
     "types": BUILTIN_TYPES,
     "sensing_modes": SENSING_MODES,
 }
 
 #: ``controller.delay_samples``: the values allowed (docs/model.md §9); 0, no delay, by default.
-DELAY_SAMPLES = (0, 1)
+DELAY_SAMPLES = settings.DELAY_SAMPLES
 
 _BUILTIN_KEYS = frozenset({"type", *CONTROLLER_DEFAULTS, "eps_s", "eps_sd", "delay_samples"})
 _USER_KEYS = frozenset({"type", "params"})
@@ -103,28 +89,12 @@ def _refuse_unknown(mapping: Mapping[str, Any], allowed: frozenset[str], where: 
             raise ValueError(f"unknown key {where}.{key!s}; allowed: {', '.join(sorted(allowed))}")
 
 
-def _positive(where: str, key: str, value: Any) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        raise ValueError(f"{where}.{key} must be a number, got {value!r}")
-    x = float(value)
-    if not (math.isfinite(x) and x > 0.0):
-        raise ValueError(f"{where}.{key} must be finite and > 0, got {value!r}")
-    return x
-
-
-def _non_negative(where: str, key: str, value: Any) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        raise ValueError(f"{where}.{key} must be a number, got {value!r}")
-    x = float(value)
-    if not (math.isfinite(x) and x >= 0.0):
-        raise ValueError(f"{where}.{key} must be finite and >= 0, got {value!r}")
-    return x
-
-
-def _one_of(where: str, key: str, value: Any, allowed: tuple[int, ...]) -> int:
-    if isinstance(value, bool) or value not in allowed:
-        raise ValueError(f"{where}.{key} must be one of {', '.join(map(str, allowed))}, got {value!r}")
-    return int(value)
+def _checked(where: str, key: str, value: Any, row: str | None = None) -> Any:
+    """``value`` if the setting ``row`` (default ``key``) of :mod:`controller.settings` allows it."""
+    problem = settings.violation(row or key, value)
+    if problem:
+        raise ValueError(f"{where}.{key} {problem}, got {value!r}")
+    return value if (row or key) in settings.CHOICES else float(value)
 
 
 def make_sensing(sensing: Mapping[str, Any] | None, Ts: float, seed: int) -> Sensing:
@@ -132,24 +102,10 @@ def make_sensing(sensing: Mapping[str, Any] | None, Ts: float, seed: int) -> Sen
     sensing = dict(sensing or {})
     _refuse_unknown(sensing, frozenset(SENSING_DEFAULTS), "sensing")
     cfg = {**SENSING_DEFAULTS, **sensing}
-    if cfg["mode"] not in SENSING_MODES:
-        raise ValueError(f"sensing.mode must be one of {', '.join(SENSING_MODES)}, got {cfg['mode']!r}")
-    w_f = _positive("sensing", "w_f", cfg["w_f"])
-    if cfg["mode"] == "linear" and w_f * Ts > 1.0:
-        raise ValueError(f"sensing.w_f must be at most 1/Ts = {1.0 / Ts:g} rad/s (the filter's stability), got {w_f!r}")
-    return Sensing(
-        cfg["mode"],
-        Ts=Ts,
-        L=_positive("sensing", "L", cfg["L"]),
-        order=_one_of("sensing", "order", cfg["order"], DIFFERENTIATOR_ORDERS),
-        filter=_one_of("sensing", "filter", cfg["filter"], FILTER_ORDERS),
-        w_f=w_f,
-        y_noise=_non_negative("sensing", "y_noise", cfg["y_noise"]),
-        y_quant=_non_negative("sensing", "y_quant", cfg["y_quant"]),
-        p_noise=_non_negative("sensing", "p_noise", cfg["p_noise"]),
-        p_quant=_non_negative("sensing", "p_quant", cfg["p_quant"]),
-        seed=seed,
-    )
+    checked = {key: _checked("sensing", key, value) for key, value in cfg.items()}
+    if checked["mode"] == "linear" and (problem := settings.filter_violation(checked["w_f"], Ts)):
+        raise ValueError(f"sensing.w_f {problem}, got {cfg['w_f']!r}")
+    return Sensing(checked.pop("mode"), Ts=Ts, seed=seed, **checked)
 
 
 def _import_failure(exc: Exception) -> str:
@@ -201,7 +157,7 @@ def make_controller(
     seed
         the scenario's seed (sensor noise).
     """
-    Ts = _positive("scenario", "Ts", Ts)
+    Ts = _checked("scenario", "Ts", Ts)
     config = dict(config)
     kind = config.get("type", DEFAULTS["controller"]["type"])
     if not isinstance(kind, str):
@@ -235,7 +191,7 @@ def make_controller(
 
     _refuse_unknown(config, _BUILTIN_KEYS, "controller")
     cfg: dict[str, Any] = {**CONTROLLER_DEFAULTS, **EPS_DEFAULTS[kind], **config}
-    gains = {key: _positive("controller", key, cfg[key]) for key in (*CONTROLLER_DEFAULTS, "eps_s", "eps_sd")}
+    gains = {key: _checked("controller", key, cfg[key]) for key in (*CONTROLLER_DEFAULTS, "eps_s", "eps_sd")}
     policy: ExponentPolicy
     if kind == "twisting":
         policy = Twisting()
@@ -252,6 +208,6 @@ def make_controller(
         k2=gains["k2"],
         lam=gains["lam"],
         u_max=gains["u_max"],
-        delay_samples=_one_of("controller", "delay_samples", cfg.get("delay_samples", 0), DELAY_SAMPLES),
+        delay_samples=int(_checked("controller", "delay_samples", cfg.get("delay_samples", 0))),
         sensing=make_sensing(sensing, Ts, seed),
     )

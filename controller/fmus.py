@@ -12,11 +12,15 @@ controller package's own tables, so that no number is written twice.
     sin(2 pi F_frequency t + F_phase)``, evaluated at the FMU's time as the master evaluates them.
 ``SlidingModeController``
     ``controller/c/sliding_mode.c``, the compiled twin of the Python law (eqs. 2, 5, 8, 9, 15),
-    sampled every ``Ts``. Its parameters are the law's and the sensing chain's settings and the
-    nominal model's physical parameters (defaults from :func:`controller.nominal.nominal_parameters`);
-    the polynomial fit's coefficients (:func:`fmu_plant.physics.polynomial_fit`) are constants of
-    the build. Sensor noise is drawn in C: xoshiro256** (Blackman and Vigna) seeded through
-    splitmix64 from ``seed``, normal samples by Marsaglia's polar method (docs/model.md §9).
+    sampled every ``Ts``. Its parameters are the law's and the sensing chain's settings (defaults,
+    units and allowed values from :mod:`controller.settings`) and the nominal model's physical
+    parameters (defaults from :func:`controller.nominal.nominal_parameters`, ranges from
+    :data:`fmu_plant.physics.BENCH_PARAMETERS`). Its ``smc_constants.h`` computes ``smc_state``'s
+    constants from them with C generated from :mod:`controller.constants` (the polynomial fit's
+    coefficients, :func:`fmu_plant.physics.polynomial_fit`, folded in as constants of the build), and
+    its ``smc_state.h`` is :mod:`controller.layout`'s. Sensor noise is drawn in C: xoshiro256**
+    (Blackman and Vigna) seeded through splitmix64 from ``seed``, normal samples by Marsaglia's
+    polar method (docs/model.md §9).
 
 ``RECIPES`` gives them to :func:`fmu_plant.build.build_fmus` (the four FMUs together:
 :func:`cosim.fmus.build_all`).
@@ -24,6 +28,7 @@ controller package's own tables, so that no number is written twice.
 
 from __future__ import annotations
 
+import dataclasses
 import inspect
 import math
 from functools import lru_cache
@@ -34,21 +39,26 @@ from fmu_plant.build import Recipe
 from fmu_plant.handwritten import PORTABLE_MATH, SENSOR_NOISE, HandWrittenModel
 from fmu_plant.model import Variable
 
-from .factory import CONTROLLER_DEFAULTS, EPS_DEFAULTS, SENSING_DEFAULTS
+from . import constants, layout, settings
 from .nominal import nominal_parameters
-from .reference import paper_position_reference
-from .sensing import LEVANT_LAMBDAS
+from .reference import LOAD_DEFAULTS, LOAD_PARAMETERS, paper_position_reference
 from .sliding import SlidingModeController
 
 PACKAGE_DIR = Path(__file__).parent
 FMU_PLANT_C = PACKAGE_DIR.parent / "fmu_plant" / "c"
 CONTROLLER_TWIN = PACKAGE_DIR / "c" / "sliding_mode.c"
 
-LAW_TYPES = {0: "twisting", 1: "linear", 2: "switching", 3: "continuous"}
-SENSING_TYPES = {0: "ideal", 1: "differentiator", 2: "linear"}
+LAW_TYPES = dict(enumerate(settings.LAW_TYPES))
+SENSING_TYPES = dict(enumerate(settings.SENSING_MODES))
+__all__ = ["LOAD_DEFAULTS", "MEASURED", "MODELS", "NOMINAL_KEYS", "OUTPUTS", "RECIPES", "REFERENCE",
+           "paper_reference", "sliding_mode_controller"]
 
-#: The load reference's defaults: the paper's ``F_ref = 500 sin(0.34 pi t)`` N (0.17 Hz).
-LOAD_DEFAULTS = {"F_amplitude": 500.0, "F_frequency": 0.17, "F_phase": 0.0, "F_offset": 0.0}
+
+def parameter(row: physics.Parameter, description: str | None = None, name: str | None = None) -> Variable:
+    """The FMU parameter of a table's row: its default, unit, meaning and allowed values."""
+    return Variable(name or row.name, "parameter", "fixed", row.value, row.unit,
+                    row.description if description is None else description, minimum=row.minimum,
+                    maximum=row.maximum, open_minimum=row.open_minimum, nominal=row.nominal)
 
 
 @lru_cache(maxsize=1)
@@ -67,10 +77,7 @@ def paper_reference() -> HandWrittenModel:
         *(Variable(n, "output", "continuous", None, u, f"position reference, derivative {i} (exact)")
           for i, (n, u) in enumerate(zip(ref, units, strict=True))),
         Variable("F_ref", "output", "continuous", None, "N", "load force reference"),
-        Variable("F_amplitude", "parameter", "fixed", LOAD_DEFAULTS["F_amplitude"], "N", "amplitude of F_ref"),
-        Variable("F_frequency", "parameter", "fixed", LOAD_DEFAULTS["F_frequency"], "Hz", "frequency of F_ref"),
-        Variable("F_phase", "parameter", "fixed", LOAD_DEFAULTS["F_phase"], "rad", "phase of F_ref"),
-        Variable("F_offset", "parameter", "fixed", LOAD_DEFAULTS["F_offset"], "N", "offset of F_ref"),
+        *(parameter(row) for row in LOAD_PARAMETERS),
     )
     return HandWrittenModel(
         name="PaperReference",
@@ -108,12 +115,12 @@ OUTPUTS = ("u", "alpha", "sigma", "sigma_dot", "v_hat", "a_hat")
 def sliding_mode_controller() -> HandWrittenModel:
     """The ``SlidingModeController`` FMU's model."""
     nominal = nominal_parameters()
-    units = {p.name: p.unit for p in physics.BENCH_PARAMETERS}
-    described = {p.name: p.description for p in physics.BENCH_PARAMETERS}
-    c, s = CONTROLLER_DEFAULTS, SENSING_DEFAULTS
+    bench_rows = {p.name: p for p in physics.BENCH_PARAMETERS}
+    rows = settings.ROWS
     law = ("type", "k1", "k2", "lam", "u_max", "eps_s", "eps_sd", "k_alpha", "Ts")
     sensing = ("sensing", "L", "order", "filter", "taylor", "w_f", "y_noise", "y_quant", "p_noise", "p_quant",
                "seed", "delay_samples")
+    default = settings.DEFAULT_CHOICES
     variables = (
         Variable("y", "input", "continuous", 0.0, "m", "measured position (before noise)"),
         Variable("v", "input", "continuous", 0.0, "m/s", "velocity (read with ideal sensing only)"),
@@ -130,36 +137,27 @@ def sliding_mode_controller() -> HandWrittenModel:
         Variable("sigma_dot", "output", "discrete", None, "m/s2", "its derivative"),
         Variable("v_hat", "output", "discrete", None, "m/s", "velocity estimate"),
         Variable("a_hat", "output", "discrete", None, "m/s2", "acceleration estimate"),
-        Variable("type", "parameter", "fixed", 2, "", "the law", type="Enumeration", enum=LAW_TYPES),
-        Variable("k1", "parameter", "fixed", c["k1"], "m/s3", "gain of eq. (8) on sigma"),
-        Variable("k2", "parameter", "fixed", c["k2"], "m/s3", "gain of eq. (8) on sigma_dot"),
-        Variable("lam", "parameter", "fixed", c["lam"], "1/s", "slope of the sliding variable, eq. (2)"),
-        Variable("u_max", "parameter", "fixed", c["u_max"], "V", "command limit"),
-        Variable("eps_s", "parameter", "fixed", EPS_DEFAULTS["switching"]["eps_s"], "m/s",
-                 "band on sigma, eqs. (9) and (15)"),
-        Variable("eps_sd", "parameter", "fixed", EPS_DEFAULTS["switching"]["eps_sd"], "m/s2",
-                 "band on sigma_dot, eqs. (9) and (15)"),
-        Variable("k_alpha", "parameter", "fixed", c["k_alpha"], "1/s", "rate of the continuous exponent, eq. (15)"),
-        Variable("Ts", "parameter", "fixed", 2e-4, "s", "sample period (steps must be multiples)"),
-        Variable("sensing", "parameter", "fixed", 1, "", "the sensing chain", type="Enumeration",
-                 enum=SENSING_TYPES),
-        Variable("L", "parameter", "fixed", s["L"], "m/s3", "Levant differentiator's bound of |y'''|"),
-        Variable("order", "parameter", "fixed", s["order"], "", "the differentiator's order", type="Integer",
+        Variable("type", "parameter", "fixed", settings.LAW_TYPES.index(default["type"]), "", "the law",
+                 type="Enumeration", enum=LAW_TYPES),
+        *(parameter(rows[name]) for name in ("k1", "k2", "lam", "u_max", "eps_s", "eps_sd", "k_alpha")),
+        parameter(rows["Ts"], "sample period (steps must be multiples)"),
+        Variable("sensing", "parameter", "fixed", settings.SENSING_MODES.index(default["mode"]), "",
+                 "the sensing chain", type="Enumeration", enum=SENSING_TYPES),
+        parameter(rows["L"], "Levant differentiator's bound of |y^(order+1)|"),
+        Variable("order", "parameter", "fixed", default["order"], "", "the differentiator's order", type="Integer",
                  enum={2: "second", 3: "third"}),
-        Variable("filter", "parameter", "fixed", s["filter"], "", "the differentiator's filtering order",
+        Variable("filter", "parameter", "fixed", default["filter"], "", "the differentiator's filtering order",
                  type="Integer", enum={0: "none", 1: "first", 2: "second"}),
         Variable("taylor", "parameter", "fixed", 1, "", "the differentiator's Taylor terms (Livne-Levant)",
                  type="Integer", enum={0: "off", 1: "on"}),
-        Variable("w_f", "parameter", "fixed", s["w_f"], "rad/s", "the linear state-variable filter's bandwidth"),
-        Variable("y_noise", "parameter", "fixed", s["y_noise"], "m", "position noise standard deviation"),
-        Variable("y_quant", "parameter", "fixed", s["y_quant"], "m", "position quantisation step (0: none)"),
-        Variable("p_noise", "parameter", "fixed", s["p_noise"], "Pa", "pressure noise standard deviation"),
-        Variable("p_quant", "parameter", "fixed", s["p_quant"], "Pa", "pressure quantisation step (0: none)"),
+        parameter(rows["w_f"], "the linear state-variable filter's bandwidth"),
+        *(parameter(rows[name]) for name in ("y_noise", "y_quant", "p_noise", "p_quant")),
         Variable("seed", "parameter", "fixed", 0, "", "seed of the noise generator (>= 0)", type="Integer"),
-        Variable("delay_samples", "parameter", "fixed", 0, "", "the command of t_k applied at t_k+1 (1) or at t_k (0)",
-                 type="Integer", enum={0: "none", 1: "one sample"}),
-        *(Variable(f"nominal_{k}", "parameter", "fixed", float(nominal[k]), units[k],
-                   f"nominal model: {described[k]}") for k in NOMINAL_KEYS),
+        Variable("delay_samples", "parameter", "fixed", default["delay_samples"], "",
+                 "the command of t_k applied at t_k+1 (1) or at t_k (0)", type="Integer",
+                 enum={0: "none", 1: "one sample"}),
+        *(dataclasses.replace(parameter(bench_rows[k], f"nominal model: {bench_rows[k].description}",
+                                        f"nominal_{k}"), start=float(nominal[k])) for k in NOMINAL_KEYS),
     )
     # What each output reads, in smc_step: sigma needs v_hat and y; sigma_dot a_hat and v_hat; u
     # and alpha everything. v_hat, a_hat are the inputs v, a with ideal sensing; the
@@ -173,7 +171,15 @@ def sliding_mode_controller() -> HandWrittenModel:
         "v_hat": ("v", *params),
         "a_hat": ("a", *params),
     }
-    fit = physics.polynomial_fit()
+    params_table = tuple(v.name for v in variables if v.causality == "parameter")
+    domains = {v.name: tuple(sorted(v.enum)) for v in variables if v.causality == "parameter" and v.enum}
+    types = {f.name: f.type for f in layout.SMC_STATE}
+    derivation = ("/* Generated by controller.fmus: smc_state's constants from the parameters",
+                  " * (controller.constants) and the check of a restored smc_state (controller.layout).",
+                  " * Included by sliding_mode_fmu.c. */",
+                  "#ifndef SMC_CONSTANTS_H", "#define SMC_CONSTANTS_H", "",
+                  *constants.c_derivation(params_table, domains, types), "",
+                  *layout.check_function(), "", "#endif /* SMC_CONSTANTS_H */", "")
     return HandWrittenModel(
         name="SlidingModeController",
         description="The paper's sliding-mode position controller with its sensing chain, sampled every Ts "
@@ -181,15 +187,8 @@ def sliding_mode_controller() -> HandWrittenModel:
         variables=variables,
         dependencies=dependencies,
         sources=(FMU_PLANT_C / "sliding_mode_fmu.c", CONTROLLER_TWIN, PORTABLE_MATH, SENSOR_NOISE),
-        config_lines=(
-            "/* Levant's coefficients lambda_0 .. lambda_5 (controller.sensing.LEVANT_LAMBDAS). */",
-            "static const double LEVANT_LAMBDAS[6] = {"
-            + ", ".join(codegen.c_double(x) for x in LEVANT_LAMBDAS) + "};",
-            "/* The polynomial fit's coefficients Qin5, Qout5 (powers of p in bar) and T0 (fmu_plant.physics). */",
-            "static const double Q_IN[6] = {" + ", ".join(codegen.c_double(x) for x in fit.q_in) + "};",
-            "static const double Q_OUT[6] = {" + ", ".join(codegen.c_double(x) for x in fit.q_out) + "};",
-            f"#define FIT_T0 {codegen.c_double(physics.T0)}",
-        ),
+        config_lines=(),
+        generated=(("smc_state.h", layout.header()), ("smc_constants.h", "\n".join(derivation))),
         law_rst=_controller_law(),
         equations_html=_controller_equations(),
         period="Ts",

@@ -32,13 +32,14 @@ The array methods call :func:`fmu_plant.physics.flow_terms`; the controller's pe
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
 
 from fmu_plant import physics
+
+from . import constants
 
 #: What the controller's nominal model changes from the bench defaults (docs/model.md §2.2, last paragraph).
 NOMINAL_OVERRIDES: dict[str, Any] = {
@@ -99,7 +100,7 @@ class NominalModel:
         self.phi_scale = float(merged["phi_scale"])
         self.psi_scale = float(merged["psi_scale"])
         #: ``S*k*r*T/M``, the gain from a chamber's mass flow over its volume to ``sigma''``.
-        self.flow_gain = self.S * self.k * self.r * self.T / self.M
+        self.flow_gain = constants.flow_gain(self.S, self.k, self.r, self.T, self.M)
 
     def flow_terms(self, p: Any) -> tuple[Any, Any, Any]:
         """``(phi_scale*phi, psi_scale*psi_plus, psi_scale*psi_minus)`` at pressure ``p`` (Pa)."""
@@ -140,22 +141,17 @@ class NominalModel:
         """Coefficients, in increasing powers of ``p`` in bar, of ``flow_gain*phi``,
         ``flow_gain*psi_plus`` and ``flow_gain*psi_minus`` (polynomial model only).
 
-        They are :func:`fmu_plant.physics.polynomial_fit`'s coefficients times the factors of
+        They are :func:`controller.constants.flow_coefficients`:
+        :func:`fmu_plant.physics.polynomial_fit`'s coefficients times the factors of
         :func:`fmu_plant.physics.flow_terms_poly` (``C_leak*sqrt(T0/T)``,
         ``C_max/u_max*sqrt(T0/T)``) and the uncertainty scales, so the controller's per-sample
         evaluation needs no NumPy call.
         """
         if self.flow_model != physics.FLOW_MODELS["polynomial"]:
             raise ValueError("float_coefficients() exists for the polynomial flow model only")
-        fit = physics.polynomial_fit()
-        temp = math.sqrt(physics.T0 / self.T)
-        g = self.flow_gain
-        phi_c = self.phi_scale * self.C_leak * temp * g
-        psi_c = self.psi_scale * self.C_max / self.u_max * temp * g
-        phi = tuple(phi_c * (ci - co) for ci, co in zip(fit.q_in, fit.q_out, strict=True))
-        plus = tuple(psi_c * c for c in fit.q_in)
-        minus = tuple(psi_c * c for c in fit.q_out)
-        return phi, plus, minus
+        c = constants.flow_coefficients(self.S, self.k, self.r, self.T, self.M, self.C_max, self.C_leak, self.u_max,
+                                        self.phi_scale, self.psi_scale)
+        return c["phi"], c["plus"], c["minus"]
 
 
 def nominal_model() -> NominalModel:

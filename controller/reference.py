@@ -23,6 +23,19 @@ from dataclasses import dataclass
 import numpy as np
 
 from fmu_plant import portable
+from fmu_plant.physics import Parameter
+
+#: The load reference ``F_ref = F_offset + F_amplitude sin(2 pi F_frequency t + F_phase)``, the
+#: paper's ``500 sin(0.34 pi t)`` N (0.17 Hz) by default: the scenario's ``load`` (``amplitude``,
+#: ``frequency``, ``phase``, ``offset``) and ``PaperReference.fmu``'s parameters.
+LOAD_PARAMETERS: tuple[Parameter, ...] = (
+    Parameter("F_amplitude", 500.0, "N", "amplitude of F_ref"),
+    Parameter("F_frequency", 0.17, "Hz", "frequency of F_ref", 0.0),
+    Parameter("F_phase", 0.0, "rad", "phase of F_ref"),
+    Parameter("F_offset", 0.0, "N", "offset of F_ref"),
+)
+#: The defaults by name.
+LOAD_DEFAULTS = {p.name: p.value for p in LOAD_PARAMETERS}
 
 
 @dataclass(frozen=True)

@@ -32,44 +32,17 @@ import numpy as np
 
 from fmu_plant import portable
 
+from . import constants
 from .base import Measurement
+from .constants import LEVANT_LAMBDAS, POWER_CBRT2, POWER_POW, POWER_SIGN, POWER_SQRT
+from .settings import DIFFERENTIATOR_ORDERS, FILTER_ORDERS, SENSING_MODES
+
+__all__ = ["DIFFERENTIATOR_ORDERS", "FILTER_ORDERS", "LEVANT_LAMBDAS", "NOISE_BLOCK", "POWER_CBRT2", "POWER_POW",
+           "POWER_SIGN", "POWER_SQRT", "SENSING_MODES", "LevantDifferentiator", "Sensing", "StateVariableFilter",
+           "quantise"]
 
 #: Noise samples drawn per call of the generator (one block lasts 0.8 s at Ts = 0.2 ms).
 NOISE_BLOCK = 4096
-
-SENSING_MODES = ("ideal", "differentiator", "linear")
-DIFFERENTIATOR_ORDERS = (2, 3)
-FILTER_ORDERS = (0, 1, 2)
-
-#: Levant's recursive coefficients ``lambda_0 .. lambda_5``: a differentiator of total order ``n``
-#: uses ``lambda_n, ..., lambda_0`` from its first line to its last (A. Levant, "Higher-order
-#: sliding modes, differentiation and output-feedback control", Int. J. Control 76, 2003, for
-#: ``n <= 4``; A. Levant and M. Livne, "Robust exact filtering differentiators", European Journal
-#: of Control 55, 2020, for ``n = 5``).
-LEVANT_LAMBDAS = (1.1, 1.5, 2.0, 3.0, 5.0, 7.0)
-
-#: How ``|e|^p`` is computed for each exponent ``p`` of the recursion, the same way in Python and
-#: in C: ``sign`` (p = 0), ``sqrt`` (1/2), ``cbrt(e*e)`` (2/3), ``pow`` otherwise.
-POWER_SIGN, POWER_SQRT, POWER_CBRT2, POWER_POW = 0, 1, 2, 3
-
-
-def _power_kind(num: int, den: int) -> int:
-    if num == 0:
-        return POWER_SIGN
-    if (num, den) == (1, 2):
-        return POWER_SQRT
-    if (num, den) == (2, 3):
-        return POWER_CBRT2
-    return POWER_POW
-
-
-def _root(L: float, r: int) -> float:
-    """``L^(1/r)`` (``sqrt`` for r = 2, as the second-order differentiator always had it)."""
-    if r == 1:
-        return L
-    if r == 2:
-        return math.sqrt(L)
-    return portable.pow(L, 1.0 / r)
 
 
 class LevantDifferentiator:
@@ -136,17 +109,15 @@ class LevantDifferentiator:
         self.order = int(order)
         self.filter = int(filter)
         self.taylor = bool(taylor)
-        n = self.order + self.filter
+        #: what :func:`controller.constants.levant` computes: the compiled twin's constants
+        self.constants = constants.levant(self.L, self.Ts, self.order, self.filter, self.taylor)
         #: per level j = 0 .. n: coefficient lambda_{n-j}*L^(1/(n+1-j)), exponent (n-j)/(n+1-j)
         #: and how the power is computed (the last level's is a sign)
-        self.coefficients = tuple(LEVANT_LAMBDAS[n - j] * _root(self.L, n + 1 - j) for j in range(n + 1))
-        self.exponents = tuple((n - j) / (n + 1 - j) for j in range(n + 1))
-        self.powers = tuple(_power_kind(n - j, n + 1 - j) for j in range(n + 1))
+        self.coefficients = self.constants["coefficient"]
+        self.exponents = self.constants["exponent"]
+        self.powers = self.constants["power"]
         #: Ts^m/m! for m = 0 .. n_d (the Taylor terms; 0 with taylor=False; m < 2 unused)
-        self.taylor_terms = tuple(
-            portable.ipow(self.Ts, m) / math.factorial(m) if self.taylor and m >= 2 else 0.0
-            for m in range(self.order + 1)
-        )
+        self.taylor_terms = self.constants["taylor"]
         self.update = _unrolled_update(self).__get__(self)
         self.reset()
 
@@ -252,9 +223,11 @@ class StateVariableFilter:
             raise ValueError(f"w_f must be > 0 and at most 1/Ts = {1.0 / Ts:g} rad/s (stability), got {w_f!r}")
         self.w_f = float(w_f)
         self.Ts = float(Ts)
-        self.half_Ts2 = 0.5 * self.Ts * self.Ts
+        #: what :func:`controller.constants.state_variable_filter` computes: the twin's constants
+        self.constants = constants.state_variable_filter(self.w_f, self.Ts)
+        self.half_Ts2 = self.constants["half_Ts2"]
         #: the characteristic polynomial's coefficients w_f^3, 3*w_f^2, 3*w_f
-        self.coefficients = (portable.ipow(self.w_f, 3), 3.0 * portable.ipow(self.w_f, 2), 3.0 * self.w_f)
+        self.coefficients = self.constants["svf"]
         self.reset()
 
     def reset(self) -> None:
@@ -357,7 +330,11 @@ class Sensing:
             self.differentiator = LevantDifferentiator(self.L, self.Ts, order=self.order, filter=self.filter)
         elif mode == "linear":
             self.differentiator = StateVariableFilter(self.w_f, self.Ts)
-        self._corrupts = any(x > 0.0 for x in (self.y_noise, self.y_quant, self.p_noise, self.p_quant))
+        corruption = constants.sensor_corruption(self.y_noise, self.y_quant, self.p_noise, self.p_quant)
+        self._corrupts = corruption["corrupts"]
+        #: ``smc_state``'s constants of this chain (:mod:`controller.constants`), for the compiled twin
+        self.constants = {"mode": SENSING_MODES.index(mode), **corruption,
+                          **(self.differentiator.constants if self.differentiator is not None else {})}
         self.reset()
         # The per-sample path is chosen once, so that measure() has no branch on the configuration.
         if self.differentiator is not None:

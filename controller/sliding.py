@@ -2,15 +2,11 @@
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
+from . import compiled, constants
 from .base import Controller, ControlOutput, Measurement, Reference
 from .laws import ExponentPolicy, homogeneous_omega
 from .nominal import NominalModel, nominal_model
 from .sensing import Sensing
-
-if TYPE_CHECKING:
-    from .compiled import NativeSlidingMode
 
 _NAN = float("nan")
 
@@ -101,17 +97,20 @@ class SlidingModeController(Controller):
         phi, plus, minus = m.float_coefficients()
         if not len(phi) == len(plus) == len(minus) == 6:
             raise ValueError("the nominal model must be the 5th-order polynomial of docs/model.md §2.1")
-        M, S, b_v, lam = m.M, m.S, m.b_v, self.lam
+        psi = constants.psi_terms(m.M, m.S, m.k, m.b_v, self.lam)
+        #: ``smc_state``'s constants of the nominal model (:mod:`controller.constants`), for the twin
+        self.nominal_constants = {"phi": phi, "plus": plus, "minus": minus, "V0": m.V0, "S": m.S, **psi,
+                                  "b_v": m.b_v}
         self._const = (
             *phi,
             *plus,
             *minus,
             m.V0,
-            S,
-            S * S * m.k / M,  # velocity term of Psi_nom
-            (M * lam - b_v) / (M * M),  # force term of Psi_nom
-            b_v,
-            lam,
+            m.S,
+            psi["c_v"],  # velocity term of Psi_nom
+            psi["c_f"],  # force term of Psi_nom
+            m.b_v,
+            self.lam,
             self.k1,
             self.k2,
             self.u_max,
@@ -126,13 +125,16 @@ class SlidingModeController(Controller):
         self._u_held = 0.0
         self._hoist()
 
-    def native(self) -> NativeSlidingMode | None:
+    @property
+    def runs_the_paper_law(self) -> bool:
+        """Whether this object's :meth:`step` is this class's (a subclass may change the law)."""
+        return type(self).step is SlidingModeController.step
+
+    def native(self) -> compiled.NativeSlidingMode | None:
         """The compiled twin of this controller in its current state (:mod:`controller.compiled`),
         bit-identical to :meth:`step`; ``None`` if a piece (a subclass's ``step``, another policy
         or sensing class) has no twin."""
-        from .compiled import NativeSlidingMode, supports
-
-        return NativeSlidingMode(self) if supports(self) else None
+        return compiled.NativeSlidingMode(self) if compiled.supports(self) else None
 
     def step(self, t: float, measured: Measurement, reference: Reference) -> ControlOutput:
         """The command held over ``[t, t + Ts)``; see the class docstring for the law."""

@@ -31,7 +31,10 @@ from typing import Annotated, Any, Literal
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
+from controller import reference as refs
 from controller.factory import CONTROLLER_DEFAULTS, EPS_DEFAULTS, load_user_class
+from controller.settings import CHOICES, DEFAULT_CHOICES
+from controller.settings import ROWS as _ROWS
 from fmu_plant import bench_model, pid_model
 from fmu_plant import physics as ph
 from fmu_plant.model import Variable
@@ -127,14 +130,34 @@ PID_PARAMETER_NAMES = tuple(v.name for v in pid_model.PID_PARAMETERS)
 PID_ROWS = {v.name: v for v in pid_model.PID_PARAMETERS}
 
 
+def _bounds(row: ph.Parameter) -> dict[str, float]:
+    """pydantic's constraints for a table's row: ``gt``/``ge`` its minimum, ``le`` its maximum."""
+    bounds: dict[str, float] = {}
+    if math.isfinite(row.minimum):
+        bounds["gt" if row.open_minimum else "ge"] = row.minimum
+    if math.isfinite(row.maximum):
+        bounds["le"] = row.maximum
+    return bounds
+
+
+def _setting(row: ph.Parameter, description: str | None = None, default: Any = ...) -> Any:
+    """A field with the default (or ``default``), meaning, unit and allowed values of a table's row
+    (:mod:`controller.settings`, :data:`controller.reference.LOAD_PARAMETERS`)."""
+    text = f"{row.description if description is None else description} ({row.unit or '1'})"
+    return Field(row.value if default is ... else default, description=text, **_bounds(row))
+
+
+_LOAD = {row.name: row for row in refs.LOAD_PARAMETERS}
+
+
 class LoadConfig(Strict):
     """The perturbation: the load actuator's force reference and its PID (N, Hz)."""
 
     kind: Literal["sine", "constant", "none"] = Field("sine", description="none: u_load held at 0")
-    amplitude: float = Field(500.0, description="F_ref amplitude (N)")
-    frequency: NonNegativeFloat = Field(0.17, description="F_ref frequency (Hz): 0.34 pi rad/s")
-    phase: float = 0.0
-    offset: float = Field(0.0, description="F_ref offset (N); the value of a constant reference")
+    amplitude: float = _setting(_LOAD["F_amplitude"], "F_ref amplitude")
+    frequency: float = _setting(_LOAD["F_frequency"], "F_ref frequency, 0.34 pi rad/s by default")
+    phase: float = _setting(_LOAD["F_phase"], "F_ref phase")
+    offset: float = _setting(_LOAD["F_offset"], "F_ref offset; the value of a constant reference")
     pid: dict[str, Any] = Field(
         default_factory=dict, description="LoadForcePID parameters by FMU name",
         json_schema_extra={"additionalProperties": False,
@@ -260,7 +283,7 @@ def _bench_json_schema() -> dict[str, Any]:
     return {"additionalProperties": False, "properties": properties}
 
 
-PAPER_LAWS = ("twisting", "linear", "switching", "continuous")
+PAPER_LAWS = CHOICES["type"]
 #: The gains every paper law has (docs/model.md §4), and its timing (§9); a user class takes its
 #: own under ``params``.
 PAPER_GAINS = ("k1", "k2", "lam", "u_max", "delay_samples")
@@ -277,15 +300,15 @@ class ControllerConfig(Strict):
     class receives ``params`` (and ``Ts``) and nothing else.
     """
 
-    type: str = Field("switching", description="twisting | linear | switching | continuous | module:Class")
-    k1: PositiveFloat | None = None
-    k2: PositiveFloat | None = None
-    lam: PositiveFloat | None = Field(None, description="sliding-surface slope lambda (1/s)")
-    eps_s: PositiveFloat | None = Field(None, description="band on sigma (m/s)")
-    eps_sd: PositiveFloat | None = Field(None, description="band on sigma_dot (m/s^2)")
-    k_alpha: PositiveFloat | None = Field(None, description="rate k of eq. (15) (1/s)")
-    u_max: PositiveFloat | None = Field(None, description="command saturation (V)")
-    delay_samples: Literal[0, 1] | None = Field(
+    type: str = Field(DEFAULT_CHOICES["type"], description="twisting | linear | switching | continuous | module:Class")
+    k1: float | None = _setting(_ROWS["k1"], default=None)
+    k2: float | None = _setting(_ROWS["k2"], default=None)
+    lam: float | None = _setting(_ROWS["lam"], "sliding-surface slope lambda", default=None)
+    eps_s: float | None = _setting(_ROWS["eps_s"], default=None)
+    eps_sd: float | None = _setting(_ROWS["eps_sd"], default=None)
+    k_alpha: float | None = _setting(_ROWS["k_alpha"], "rate k of eq. (15)", default=None)
+    u_max: float | None = _setting(_ROWS["u_max"], "command saturation", default=None)
+    delay_samples: Literal[CHOICES["delay_samples"]] | None = Field(  # type: ignore[valid-type]
         None, description="1: the command computed at t_k is applied at t_{k+1} (docs/model.md §9); default 0"
     )
     params: dict[str, Any] = Field(default_factory=dict, description="keyword arguments of a user class")
@@ -315,15 +338,17 @@ class ControllerConfig(Strict):
 class SensingConfig(Strict):
     """How the controller senses the bench (docs/model.md §4): SI units, noise as standard deviations."""
 
-    mode: Literal["ideal", "differentiator", "linear"] = "differentiator"
-    L: PositiveFloat = Field(1e3, description="differentiator bound on |y^(order+1)| (m/s^3 for order 2, m/s^4 for 3)")
-    order: Literal[2, 3] = Field(2, description="differentiator order: 2 (y', y''), 3 (also y''')")
-    filter: Literal[0, 1, 2] = Field(0, description="differentiator filtering order (Levant and Livne)")
-    w_f: PositiveFloat = Field(1e3, description="linear: corner of the filter Y(s)/(s/w_f + 1)^3 (rad/s)")
-    y_noise: NonNegativeFloat = Field(0.0, description="position noise std (m)")
-    y_quant: NonNegativeFloat = Field(0.0, description="position quantisation step (m)")
-    p_noise: NonNegativeFloat = Field(0.0, description="pressure noise std (Pa)")
-    p_quant: NonNegativeFloat = Field(0.0, description="pressure quantisation step (Pa)")
+    mode: Literal[CHOICES["mode"]] = DEFAULT_CHOICES["mode"]  # type: ignore[valid-type]
+    L: float = _setting(_ROWS["L"])
+    order: Literal[CHOICES["order"]] = Field(  # type: ignore[valid-type]
+        DEFAULT_CHOICES["order"], description="differentiator order: 2 (y', y''), 3 (also y''')")
+    filter: Literal[CHOICES["filter"]] = Field(  # type: ignore[valid-type]
+        DEFAULT_CHOICES["filter"], description="differentiator filtering order (Levant and Livne)")
+    w_f: float = _setting(_ROWS["w_f"], "linear: corner of the filter Y(s)/(s/w_f + 1)^3")
+    y_noise: float = _setting(_ROWS["y_noise"], "position noise std")
+    y_quant: float = _setting(_ROWS["y_quant"])
+    p_noise: float = _setting(_ROWS["p_noise"], "pressure noise std")
+    p_quant: float = _setting(_ROWS["p_quant"])
 
 
 #: The plausible ranges (SI units) inside which a calibration may move the sensing (docs/model.md §2.2).

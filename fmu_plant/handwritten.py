@@ -37,7 +37,8 @@ class HandWrittenModel(VariableTable):
     ``dependencies`` gives, for each output, the inputs and parameters it depends on at the
     current time (inputs: direct feedthrough, the ModelStructure's Outputs; both: its
     InitialUnknowns). ``sources`` are the model's C files (the first is ``MODEL_SOURCE``), copied
-    into the FMU's ``sources/``; ``config_lines`` are model constants for ``model_config.h``.
+    into the FMU's ``sources/``; ``config_lines`` are model constants for ``model_config.h``;
+    ``generated`` are more generated files for ``sources/``, as ``(name, text)``.
     """
 
     name: str
@@ -57,6 +58,7 @@ class HandWrittenModel(VariableTable):
     derivative_locals: tuple[str, ...] = ()
     extra_docs: dict[str, str] = field(default_factory=dict)
     law_rst: str = ""  # reStructuredText shown before the literal block (the Python law's docstring)
+    generated: tuple[tuple[str, str], ...] = ()
 
     @property
     def equations_rst(self) -> str:
@@ -146,7 +148,9 @@ def generate(model: HandWrittenModel, source_dir: Path, provenance: codegen.Prov
     for src in c_files:
         shutil.copy(src, source_dir / src.name)
     source_files = [WRAPPER_SOURCE.name]
-    content = "".join(p.read_text() for p in c_files)
+    content = "".join(p.read_text() for p in c_files) + "".join(text for _, text in model.generated)
+    for name, text in model.generated:
+        (source_dir / name).write_text(text)
     undated = codegen.Provenance(provenance.version, provenance.author, provenance.license)
     guid = codegen.guid_of(codegen.model_description_xml(model, "", source_files, undated) + content
                            + config_header(model, ""))

@@ -14,7 +14,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("fmu_plant", "controller", "cosim")
 #: Cycles being removed by the redesign of issue 24 (each is a pair of modules); empty when it lands.
-KNOWN_CYCLES: set[frozenset[str]] = {frozenset({"controller.compiled", "controller.sliding"})}
+KNOWN_CYCLES: set[frozenset[str]] = set()
 
 
 def cycles(imports: dict[str, set[str]]) -> list[list[str]]:
@@ -73,7 +73,7 @@ def test_the_layers_hold():
 
 
 DOC = ROOT / "docs" / "architecture.md"
-GENERATED = {"model_config.h", "modelDescription.xml"}  # written by a build, not in the checkout
+GENERATED = {"model_config.h", "modelDescription.xml", "smc_state.h", "smc_constants.h"}  # written by a build
 #: `path` in backquotes, a file of the checkout (from the root, or under a package named before it)
 PATH_RE = re.compile(r"`((?:[\w.-]+/)*[\w.-]+\.(?:py|c|h|toml|md))(?:::(\w+))?`")
 

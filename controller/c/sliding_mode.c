@@ -8,8 +8,10 @@
  * same bits on every platform and bit-identical to the Python controller's
  * (tests/controller/test_controller_native.py checks it for every law and sensing chain).
  * Every constant (gains, bands, the nominal model's coefficients, the differentiator's
- * coefficients, the noise samples) is computed in Python and copied into smc_state, so no number
- * is written twice. Equation numbers are the paper's; see the Python docstrings for the law.
+ * coefficients, the noise samples) is computed in Python (controller.constants) and copied into
+ * smc_state, so no number is written twice; SlidingModeController.fmu computes them from its
+ * parameters with C generated from the same Python. Equation numbers are the paper's; see the
+ * Python docstrings for the law.
  *
  * sign(0) = 0 and |0|^0*sign(0) = 0 (docs/model.md §4); a NaN stays NaN (x*0.0), so a broken measurement
  * reaches the bench, which refuses it.
@@ -19,44 +21,10 @@
 
 #include "portable_math.h"
 
-enum { TWISTING = 0, LINEAR = 1, SWITCHING = 2, CONTINUOUS = 3 };
-enum { IDEAL = 0, DIFFERENTIATOR = 1, LINEAR_FILTER = 2 };
-/* how |e|^p is computed at a level of the differentiator (controller.sensing.POWER_*) */
-enum { POWER_SIGN = 0, POWER_SQRT = 1, POWER_CBRT2 = 2, POWER_POW = 3 };
-/* levels of the differentiator at most: order 3 plus filtering order 2, plus one */
-#define MAX_LEVELS 6
-
-typedef struct {
-    /* eq. (2), (8) and the command limit */
-    int policy;
-    double k1, k2, lam, u_max;
-    /* eq. (9) and (15): bands, rate, period, and the continuous exponent's state alpha_k */
-    double eps_s, eps_sd, k_alpha, Ts_alpha, alpha;
-    /* nominal model (docs/model.md §4): flow_gain * polynomial coefficients, in powers of p in bar */
-    double phi[6], plus[6], minus[6];
-    double V0, S, c_v, c_f, b_v;
-    /* sensing: mode; the Levant differentiator's n + 1 levels (n_filter filtering levels, then
-     * z_0 .. z_order), each with its coefficient, exponent and power, and the Taylor terms
-     * Ts^m/m!; the linear filter's coefficients (w_f^3, 3*w_f^2, 3*w_f); the Euler step, Ts^2/2,
-     * and the state (the levels, or the filter's x1, x2, x3) */
-    int mode;
-    int n_levels, n_filter;
-    double coefficient[MAX_LEVELS], exponent[MAX_LEVELS];
-    int power[MAX_LEVELS];
-    double taylor[MAX_LEVELS];
-    double svf[3];
-    double Ts, half_Ts2;
-    double s[MAX_LEVELS];
-    int started;
-    /* sensing: noise samples of the current chunk (already scaled), quantisation steps */
-    int corrupts;
-    const double *noise_y, *noise_pP, *noise_pN;
-    size_t i_noise, n_noise; /* the next sample, and how many were drawn */
-    double y_quant, p_quant;
-    /* timing: delay_samples (0 or 1) and the command computed at the last sample, applied at this one */
-    int delay;
-    double u_held;
-} smc_state;
+/* smc_state, MAX_LEVELS and the codes of the policy, the sensing mode and the differentiator's
+ * powers: generated from the table controller.layout.SMC_STATE (and controller.constants' codes),
+ * whose ctypes mirror controller.compiled.State is made from the same table */
+#include "smc_state.h"
 
 static double sign(double x) {
     if (x > 0.0) return 1.0;

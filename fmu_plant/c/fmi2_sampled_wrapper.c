@@ -9,7 +9,10 @@
  *   ModelData                                        the model's state (plain data)
  *   int  model_start(ModelData *d, const double *p)  the state at the end of initialisation
  *   int  model_evaluate(ModelData *d, double t, const double *u, const double *p, double *y)
- *        the calculated variables at t from the inputs u, advancing d by one sample
+ *        the calculated variables at t from the inputs u, advancing d by one sample: 0, or 2
+ *        when the state would leave its range (not finite), 1 on another failure
+ *   const char *model_restored_problem(const ModelData *d, const double *p, int initialised)
+ *        what is wrong with a restored d for the parameters p (in their ranges), or NULL
  *
  * Time is t = t_base + n*h for the n-th communication step of a run of equal steps h (the
  * master's t_k = t0 + k*h, bit for bit), not a sum of steps.
@@ -17,9 +20,12 @@
  * A sampled model (SAMPLE_INDEX defined: p[SAMPLE_INDEX] is its period Ts) samples its inputs at
  * the start of each period: fmi2DoStep(t, h) needs h = n*Ts (relative tolerance 1e-9) and
  * evaluates the n samples t, t + Ts, ..., with the inputs held; the outputs after the step are
- * those of the last sample, held until an input is set again. Setting an input recomputes the
+ * those of the last sample, held until an input is set again. A step of more than MAX_SAMPLES
+ * samples is refused, as the bench refuses 1e8 substeps. Setting an input recomputes the
  * outputs at the current time from a copy of the state (direct feedthrough); the state advances
  * only in fmi2DoStep. A model without a period is evaluated at the current time on demand.
+ * Outputs are never returned non-finite: a sample that gives one is fmi2Error, the state before
+ * the step kept. A restored FMU state is checked field by field (snapshot_ok) before it is used.
  *
  * What does not depend on the model (logging, the state machine, the values other than Real
  * outputs, the FMU state, the status) is fmi2_wrapper_core.h, shared with fmi2_cs_wrapper.c; this
@@ -52,6 +58,8 @@ typedef struct {
 #define SNAPSHOT_VERSION 1u
 /* How far h/Ts may be from an integer and still count as that many samples. */
 #define SAMPLE_TOLERANCE 1e-9
+/* The samples one fmi2DoStep may take at most (the bench's MAX_SUBSTEPS). */
+#define MAX_SAMPLES 1e8
 
 /* What an FMU state saves and restores. */
 typedef struct {
@@ -80,6 +88,36 @@ typedef struct {
 
 #include "fmi2_wrapper_core.h"
 
+/* The name of the calculated variable y[i]. */
+static const char *output_name(int i) {
+    int k;
+    for (k = 0; k < N_REAL; k++)
+        if (REAL_VARIABLES[k].kind == KIND_CALCULATED && REAL_VARIABLES[k].index == i) return REAL_VARIABLES[k].name;
+    return "?";
+}
+
+/* One sample of the model at t into y; 0, or 1 and a logged message naming the function: the
+ * model failed, its state would leave its range, or an output is not finite. */
+static int evaluate(Instance *m, const char *function, ModelData *d, double t, double *y) {
+    int i, status = model_evaluate(d, t, m->s.u, m->s.p, y);
+    if (status) {
+        if (status == 2)
+            LOG_ERROR(m, "%s: the sample at t = %.16g takes the model's state out of its range (not finite); "
+                      "the state before is kept.", function, t);
+        else
+            LOG_ERROR(m, "%s: the model could not be evaluated at t = %.16g.", function, t);
+        return 1;
+    }
+    for (i = 0; i < N_Y; i++) {
+        if (!isfinite(y[i])) {
+            LOG_ERROR(m, "%s: the output %s = %g is not finite at t = %.16g; the state before is kept.", function,
+                      output_name(i), y[i], t);
+            return 1;
+        }
+    }
+    return 0;
+}
+
 /* The outputs at the current time from the current inputs, the state left as it is. Before the
  * end of initialisation the state is the one fmi2ExitInitializationMode would start from. */
 static fmi2Status update_outputs(Instance *m) {
@@ -89,10 +127,7 @@ static fmi2Status update_outputs(Instance *m) {
         LOG_ERROR(m, "The parameters give no valid start state.");
         return fmi2Error;
     }
-    if (model_evaluate(&copy, m->s.time, m->s.u, m->s.p, m->s.y)) {
-        LOG_ERROR(m, "The outputs could not be evaluated at t = %.16g.", m->s.time);
-        return fmi2Error;
-    }
+    if (evaluate(m, "fmi2GetReal", &copy, m->s.time, m->s.y)) return fmi2Error;
     m->s.y_valid = 1;
     return fmi2OK;
 }
@@ -115,8 +150,67 @@ static void values_changed(Instance *m) { m->s.y_valid = 0; }
 /* The held outputs and their validity are part of the snapshot: nothing to derive again. */
 static void restored(Instance *m) { (void)m; }
 
+/* Whether the Real parameters and inputs p, u and the Integer parameters are finite and in their
+ * ranges (the variable table's min/max: controller.settings, fmu_plant.physics); log the first that
+ * is not. */
+static int values_in_range(Instance *m, const char *function, const double *p, const double *u) {
+    int i;
+    for (i = 0; i < N_REAL; i++) {
+        const VariableInfo *v = &REAL_VARIABLES[i];
+        double value;
+        if (v->kind == KIND_CALCULATED) continue;
+        value = v->kind == KIND_INPUT ? u[v->index] : p[v->index];
+        if (!isfinite(value) || value < v->min || value > v->max || (v->open_min && value == v->min)) {
+            LOG_ERROR(m, "%s: %s = %.17g %s is outside its allowed range [%g, %g].", function, v->name, value, v->unit,
+                      v->min, v->max);
+            return 0;
+        }
+    }
+#ifndef NO_INTEGER_VARIABLES
+    for (i = 0; i < N_INTEGER; i++) {
+        double value = p[INTEGER_VARIABLES[i].index];
+        if (!(value >= INTEGER_MIN[i] && value <= INTEGER_MAX[i]) || value != floor(value)) {
+            LOG_ERROR(m, "%s: %s = %.17g is not a whole number in its allowed range %d..%d.", function,
+                      INTEGER_VARIABLES[i].name, value, INTEGER_MIN[i], INTEGER_MAX[i]);
+            return 0;
+        }
+    }
+#endif
+    return 1;
+}
+
+/* Check a restored snapshot field by field before it replaces the instance's values; log what is
+ * wrong: the header and model state, the time (t = t_base + n*h, and 0 steps before
+ * initialisation), the inputs and parameters in their ranges, the held outputs finite, and the
+ * model's data (model_restored_problem). */
 static int snapshot_ok(Instance *m, const char *function, const Snapshot *s) {
-    return snapshot_header_ok(m, function, s) && snapshot_model_state_ok(m, function, s);
+    const char *problem;
+    int i, initialised;
+    if (!snapshot_header_ok(m, function, s) || !snapshot_model_state_ok(m, function, s)) return 0;
+    initialised = !(s->model_state & (STATE_INSTANTIATED | STATE_INITIALIZATION));
+    if (!isfinite(s->time) || !isfinite(s->t_base) || !(s->h_base >= 0.0 && isfinite(s->h_base)) ||
+        s->n_steps < 0 || s->time != s->t_base + (double)s->n_steps * s->h_base ||
+        (!initialised && (s->n_steps != 0 || s->h_base != 0.0))) {
+        LOG_ERROR(m, "%s: the FMU state holds the time %.17g, which is not t_base + n*h = %.17g + %lld*%.17g in state %s.",
+                  function, s->time, s->t_base, (long long)s->n_steps, s->h_base, state_name(s->model_state));
+        return 0;
+    }
+    if (!values_in_range(m, function, s->p, s->u)) return 0;
+    if (s->y_valid != 0 && s->y_valid != 1) {
+        LOG_ERROR(m, "%s: the FMU state holds the flag y_valid = %d, not 0 or 1.", function, (int)s->y_valid);
+        return 0;
+    }
+    for (i = 0; s->y_valid && i < N_Y; i++) {
+        if (!isfinite(s->y[i])) {
+            LOG_ERROR(m, "%s: the FMU state holds the non-finite output %s = %g.", function, output_name(i), s->y[i]);
+            return 0;
+        }
+    }
+    if ((problem = model_restored_problem(&s->d, s->p, initialised)) != NULL) {
+        LOG_ERROR(m, "%s: the FMU state holds an invalid %s.", function, problem);
+        return 0;
+    }
+    return 1;
 }
 
 /* Check that variable v may take value now; log why not. */
@@ -142,6 +236,7 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
         return fmi2Error;
     }
 #endif
+    if (!values_in_range(m, "fmi2ExitInitializationMode", m->s.p, m->s.u)) return fmi2Error;
     if (model_start(&m->s.d, m->s.p)) {
         LOG_ERROR(m, "The parameters give no valid start state.");
         return fmi2Error;
@@ -189,17 +284,18 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2R
         double Ts = m->s.p[SAMPLE_INDEX], ratio = h / Ts, n = floor(ratio + 0.5), k;
         ModelData d = m->s.d;
         double y[N_Y];
+        if (!(n <= MAX_SAMPLES)) {
+            LOG_ERROR(m, "fmi2DoStep: communicationStepSize = %.16g would need %.3g samples of %s = %.16g, more than %g.",
+                      h, ratio, REAL_VARIABLES[SAMPLE_VR].name, Ts, MAX_SAMPLES);
+            return fmi2Error;
+        }
         if (n < 1.0 || fabs(ratio - n) > SAMPLE_TOLERANCE * n) {
             LOG_ERROR(m, "fmi2DoStep: communicationStepSize = %.16g is not a multiple of the sample period %s = %.16g.",
                       h, REAL_VARIABLES[SAMPLE_VR].name, Ts);
             return fmi2Error;
         }
-        for (k = 0.0; k < n; k += 1.0) {
-            if (model_evaluate(&d, k == 0.0 ? m->s.time : m->s.time + k * Ts, m->s.u, m->s.p, y)) {
-                LOG_ERROR(m, "fmi2DoStep: the model could not be evaluated at t = %.16g.", m->s.time + k * Ts);
-                return fmi2Error;
-            }
-        }
+        for (k = 0.0; k < n; k += 1.0)
+            if (evaluate(m, "fmi2DoStep", &d, k == 0.0 ? m->s.time : m->s.time + k * Ts, y)) return fmi2Error;
         m->s.d = d;
         memcpy(m->s.y, y, sizeof(y));
         m->s.y_valid = 1; /* the last sample's outputs, held until an input changes */

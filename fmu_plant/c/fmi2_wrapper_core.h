@@ -444,8 +444,11 @@ static int snapshot_header_ok(Instance *m, const char *function, const Snapshot 
         return 0;
     }
     if (strncmp(s->guid, MODEL_GUID, sizeof(s->guid))) {
+        size_t i;
         memcpy(guid, s->guid, sizeof(s->guid));
         guid[sizeof(s->guid)] = '\0';
+        for (i = 0; guid[i] != '\0'; i++) /* the bytes of a corrupted state are not text: not echoed */
+            if (guid[i] < 0x20 || guid[i] > 0x7e) guid[i] = '?';
         LOG_ERROR(m, "%s: the FMU state is not one of this FMU: its GUID is \"%s\", expected " MODEL_GUID ".", function,
                   guid);
         return 0;

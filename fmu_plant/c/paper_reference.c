@@ -14,6 +14,13 @@ static int model_start(ModelData *d, const double *p) {
     return 0;
 }
 
+/* What is wrong with a restored ModelData, or NULL: it is never written, so all zeros. */
+static const char *model_restored_problem(const ModelData *d, const double *p, int initialised) {
+    (void)p;
+    (void)initialised;
+    return d->unused ? "model state (not zeros)" : NULL;
+}
+
 /* d^n/dt^n of offset + A sin(w t + phase) = A w^n sin(w t + phase + n pi/2) (+ offset for n = 0) */
 static double sine_derivative(double A, double f, double phase, double offset, double t, int n) {
     double w = 2.0 * PI * f;

@@ -55,7 +55,7 @@ class Instance:
         self.log: list[tuple[int, str, str]] = []  # (status, category, message)
 
         def logger(env, instance_name, status, category, message):
-            self.log.append((status, category.decode(), message.decode()))
+            self.log.append((status, category.decode(), message.decode(errors="replace")))
 
         self._callbacks = fmi2CallbackFunctions()
         self._logger = fmi2CallbackLoggerTYPE(logger)

@@ -126,7 +126,8 @@ def test_the_cache_key_covers_every_module_a_build_runs_and_every_file_it_ships(
         assert set(modules) <= keyed, (model_id, set(modules) - keyed)
         with zipfile.ZipFile(fmus[model_id]) as zf:  # every C file and header shipped is keyed or generated
             shipped = {Path(n).name for n in zf.namelist() if n.startswith("sources/")}
-        generated = {"model_config.h", f"{model_id}_equations.c", f"{model_id}_equations.h"}
+        generated = {"model_config.h", f"{model_id}_equations.c", f"{model_id}_equations.h",
+                     *(name for name, _ in getattr(RECIPES[model_id].model(), "generated", ()))}
         assert shipped - generated <= {f.name for f in build.source_files(RECIPES[model_id])}, model_id
 
 

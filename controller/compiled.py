@@ -69,7 +69,8 @@ def translation_unit() -> str:
 
 @lru_cache(maxsize=1)
 def library() -> ctypes.CDLL:
-    """Compile (once, cached by the source's hash, under ``native/`` of the build root) and load."""
+    """Write :func:`translation_unit` under ``generated/`` of the build root, compile it (once,
+    cached by its hash, under ``native/``) and load it."""
     folder = build_root() / "generated"
     folder.mkdir(parents=True, exist_ok=True)
     unit = folder / "sliding_mode_twin.c"
@@ -98,6 +99,8 @@ def supports(controller: Controller) -> bool:
 
 
 def assign(state: ctypes.Structure, name: str, value: Any) -> None:
+    """Set the field ``name`` of a :data:`State` to a value of :mod:`controller.constants` (a tuple
+    fills an array from its start; an ``int`` field takes ``int(value)``)."""
     if isinstance(value, tuple):
         getattr(state, name)[: len(value)] = value
     else:

@@ -18,6 +18,8 @@ from __future__ import annotations
 
 from fmu_plant import portable
 
+from . import settings
+
 
 def sign(x: float) -> float:
     """``sign(x)`` in {-1, 0, +1} with ``sign(0) = 0`` (docs/model.md §4); NaN gives NaN."""
@@ -106,8 +108,7 @@ class Switching(ExponentPolicy):
     name = "switching"
 
     def __init__(self, eps_s: float = 0.01, eps_sd: float = 0.9) -> None:
-        if not (eps_s > 0.0 and eps_sd > 0.0):
-            raise ValueError(f"eps_s and eps_sd must be > 0, got {eps_s!r}, {eps_sd!r}")
+        settings.check(eps_s=eps_s, eps_sd=eps_sd)
         self.eps_s = float(eps_s)
         self.eps_sd = float(eps_sd)
 
@@ -140,12 +141,7 @@ class Continuous(ExponentPolicy):
     name = "continuous"
 
     def __init__(self, Ts: float, k_alpha: float = 15.0, eps_s: float = 0.01, eps_sd: float = 0.7) -> None:
-        if not Ts > 0.0:
-            raise ValueError(f"Ts must be > 0, got {Ts!r}")
-        if not (eps_s > 0.0 and eps_sd > 0.0):
-            raise ValueError(f"eps_s and eps_sd must be > 0, got {eps_s!r}, {eps_sd!r}")
-        if not k_alpha > 0.0:
-            raise ValueError(f"k_alpha must be > 0, got {k_alpha!r}")
+        settings.check(Ts=Ts, k_alpha=k_alpha, eps_s=eps_s, eps_sd=eps_sd)
         self.Ts = float(Ts)
         self.k_alpha = float(k_alpha)
         self.eps_s = float(eps_s)

@@ -32,7 +32,7 @@ import numpy as np
 
 from fmu_plant import portable
 
-from . import constants
+from . import constants, settings
 from .base import Measurement
 from .constants import LEVANT_LAMBDAS, POWER_CBRT2, POWER_POW, POWER_SIGN, POWER_SQRT
 from .settings import DIFFERENTIATOR_ORDERS, FILTER_ORDERS, SENSING_MODES
@@ -96,14 +96,7 @@ class LevantDifferentiator:
     """
 
     def __init__(self, L: float, Ts: float, taylor: bool = True, order: int = 2, filter: int = 0) -> None:
-        if not L > 0.0:
-            raise ValueError(f"L must be > 0, got {L!r}")
-        if not Ts > 0.0:
-            raise ValueError(f"Ts must be > 0, got {Ts!r}")
-        if order not in DIFFERENTIATOR_ORDERS:
-            raise ValueError(f"order must be one of {DIFFERENTIATOR_ORDERS}, got {order!r}")
-        if filter not in FILTER_ORDERS:
-            raise ValueError(f"filter must be one of {FILTER_ORDERS}, got {filter!r}")
+        settings.check(L=L, Ts=Ts, order=order, filter=filter)
         self.L = float(L)
         self.Ts = float(Ts)
         self.order = int(order)
@@ -217,10 +210,9 @@ class StateVariableFilter:
     """
 
     def __init__(self, w_f: float, Ts: float) -> None:
-        if not Ts > 0.0:
-            raise ValueError(f"Ts must be > 0, got {Ts!r}")
-        if not (w_f > 0.0 and w_f * Ts <= 1.0):
-            raise ValueError(f"w_f must be > 0 and at most 1/Ts = {1.0 / Ts:g} rad/s (stability), got {w_f!r}")
+        settings.check(Ts=Ts, w_f=w_f)
+        if problem := settings.filter_violation(w_f, Ts):
+            raise ValueError(f"w_f {problem}, got {w_f!r}")
         self.w_f = float(w_f)
         self.Ts = float(Ts)
         #: what :func:`controller.constants.state_variable_filter` computes: the twin's constants
@@ -304,16 +296,7 @@ class Sensing:
         p_quant: float = 0.0,
         seed: int = 0,
     ) -> None:
-        if mode not in SENSING_MODES:
-            raise ValueError(f"sensing mode must be one of {SENSING_MODES}, got {mode!r}")
-        for name, value in (
-            ("y_noise", y_noise),
-            ("y_quant", y_quant),
-            ("p_noise", p_noise),
-            ("p_quant", p_quant),
-        ):
-            if not (math.isfinite(value) and value >= 0.0):
-                raise ValueError(f"{name} must be finite and >= 0, got {value!r}")
+        settings.check(mode=mode, y_noise=y_noise, y_quant=y_quant, p_noise=p_noise, p_quant=p_quant)
         self.mode = mode
         self.Ts = float(Ts)
         self.L = float(L)

@@ -13,6 +13,7 @@ orders, the delay) are :data:`CHOICES`.
 from __future__ import annotations
 
 import math
+import numbers
 from typing import Any
 
 from fmu_plant.physics import Parameter
@@ -82,7 +83,7 @@ def violation(name: str, value: Any) -> str | None:
         return None if not isinstance(value, bool) and value in allowed else \
             f"must be one of {', '.join(map(str, allowed))}"
     row = ROWS[name]
-    if isinstance(value, bool) or not isinstance(value, int | float):
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
         return "must be a number"
     x = float(value)
     if not math.isfinite(x) or x < row.minimum or (row.open_minimum and x == row.minimum):
@@ -90,6 +91,15 @@ def violation(name: str, value: Any) -> str | None:
     if x > row.maximum:
         return f"must be finite and <= {row.maximum:g}"
     return None
+
+
+def check(**values: Any) -> None:
+    """Raise :class:`ValueError` (``"lam must be finite and > 0, got -1"``) for the first of the
+    settings ``values`` (by name) that its row refuses: the classes' own check of their arguments."""
+    for name, value in values.items():
+        problem = violation(name, value)
+        if problem:
+            raise ValueError(f"{name} {problem}, got {value!r}")
 
 
 def filter_violation(w_f: float, Ts: float) -> str | None:

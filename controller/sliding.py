@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from . import compiled, constants
+from . import compiled, constants, settings
 from .base import Controller, ControlOutput, Measurement, Reference
 from .laws import ExponentPolicy, homogeneous_omega
 from .nominal import NominalModel, nominal_model
@@ -64,14 +64,7 @@ class SlidingModeController(Controller):
         sensing: Sensing | None = None,
         nominal: NominalModel | None = None,
     ) -> None:
-        if not Ts > 0.0:
-            raise ValueError(f"Ts must be > 0, got {Ts!r}")
-        if not lam > 0.0:
-            raise ValueError(f"lam must be > 0, got {lam!r}")
-        if not u_max > 0.0:
-            raise ValueError(f"u_max must be > 0, got {u_max!r}")
-        if delay_samples not in (0, 1):
-            raise ValueError(f"delay_samples must be 0 or 1, got {delay_samples!r}")
+        settings.check(Ts=Ts, lam=lam, u_max=u_max, delay_samples=delay_samples)
         self.policy = policy
         self.Ts = float(Ts)
         self.k1 = float(k1)

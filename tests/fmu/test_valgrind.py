@@ -1,4 +1,5 @@
-"""Memcheck of both FMU binaries through a small C driver (no Python under valgrind)."""
+"""Memcheck of the FMU binaries through a small C driver (no Python under valgrind): the bench, the PID
+and the controller (its restored-state checks and generated derivation included)."""
 
 from __future__ import annotations
 
@@ -26,7 +27,8 @@ def driver(tmp_path_factory) -> Path:
 
 
 @pytest.mark.skipif(shutil.which("valgrind") is None, reason="valgrind is not installed (apt-get install it)")
-@pytest.mark.parametrize("name, input_name", [("ElectropneumaticBench", "u"), ("LoadForcePID", "F_ref")])
+@pytest.mark.parametrize("name, input_name", [("ElectropneumaticBench", "u"), ("LoadForcePID", "F_ref"),
+                                              ("SlidingModeController", "y_ref")])
 def test_memcheck_clean(fmus, driver, tmp_path, name, input_name):
     md = read_model_description(str(fmus[name]))
     with zipfile.ZipFile(fmus[name]) as zf:

@@ -28,6 +28,7 @@ import numpy as np
 
 from . import scenario as sc
 from .execution.run import RunResult, run_scenario
+from .reports import index_page
 from .reports import table as table_report
 from .scenario import Scenario, ScenarioError
 
@@ -97,13 +98,14 @@ class Result:
     @property
     def trace(self) -> pandas.DataFrame:
         """Every recorded step as a DataFrame indexed by ``time`` (s), one column a signal
-        (:data:`TRACE_UNITS`); ``e_y = y_ref - y``. pandas is imported here, on first use."""
+        (:data:`TRACE_UNITS`); ``e_y = y - y_ref`` (the trace file's ``e``). pandas is imported here,
+        on first use."""
         import pandas  # deferred: about 0.3 s, and only a notebook that reads the trace needs it
 
         columns = {k: np.asarray(v) for k, v in self.run.trace.items()}
         time = columns.pop("time")
-        if "y" in columns and "y_ref" in columns:
-            columns["e_y"] = columns["y_ref"] - columns["y"]
+        if "e" in columns:  # the trace file's e: the tracking error e_y = y - y_ref of docs/model.md §7
+            columns["e_y"] = columns.pop("e")
         ordered = [c for c in TRACE_UNITS if c in columns] + [c for c in columns if c not in TRACE_UNITS]
         return pandas.DataFrame({c: columns[c] for c in ordered}, index=pandas.Index(time, name="time"))
 
@@ -123,7 +125,7 @@ class Result:
         axes[1].plot(trace.index, trace["e_y"] * 1e3, lw=0.7, label=label)
         axes[2].plot(trace.index, trace["u"], lw=0.5, label=label)
         axes[3].plot(trace.index, trace["alpha"], lw=0.5, label=label)
-        for ax, name in zip(axes, ("position y (mm)", "error y_ref - y (mm)", "command u (V)",
+        for ax, name in zip(axes, ("position y (mm)", "error e_y = y - y_ref (mm)", "command u (V)",
                                    "exponent alpha (1)"), strict=True):
             ax.set_ylabel(name)
             ax.grid(True, alpha=0.3)
@@ -148,7 +150,10 @@ def run(scenario: str | Path | Scenario = "paper/switching", *, out: str | Path 
     Raises :class:`ScenarioError` for a bad scenario or override; a run that fails is a
     :class:`Result` whose ``status`` says so."""
     loaded = load(scenario, **overrides)
-    return Result(run_scenario(loaded, out, plots=plots, keep_trace=True))
+    result = run_scenario(loaded, out, plots=plots, keep_trace=True)
+    if out is not None and result.status != "interrupted":
+        index_page.write(Path(out), result.metrics, loaded.controller.type)
+    return Result(result)
 
 
 @dataclass
@@ -210,7 +215,8 @@ def calibrate(path: str | Path, *, out: str | Path | None = None, workers: int |
 @dataclass
 class TableResult:
     """Table I: ``results`` the four runs by law, ``rows`` the table as text cells (the first row
-    the header), ``bands`` the acceptance bands of docs/model.md §8 (only meaningful for 60 s runs)."""
+    the header), ``bands`` the acceptance bands of docs/model.md §8, whose ``holds`` means something
+    only when :attr:`comparable` (60 s runs)."""
 
     results: dict[str, Result]
     rows: list[list[str]]
@@ -222,10 +228,18 @@ class TableResult:
 
         return pandas.DataFrame(self.rows[1:], columns=self.rows[0]).set_index("metric")
 
+    @property
+    def comparable(self) -> bool:
+        """Whether the runs are the paper's 60 s, the only length the bands and the paper's columns hold for."""
+        return all(r.scenario.duration == 60.0 for r in self.results.values())
+
     def markdown(self) -> str:
         """Table I and its bands as ``cosim table`` writes them (no verdict unless the runs are 60 s)."""
-        comparable = all(r.scenario.duration == 60.0 for r in self.results.values())
-        return table_report.markdown({law: r.metrics for law, r in self.results.items()}, comparable=comparable)
+        note = "" if self.comparable else (
+            "Note: runs that are not the paper's 60 s; the paper's columns and the bands are for 60 s runs "
+            "and are not comparable with these.")
+        return table_report.markdown({law: r.metrics for law, r in self.results.items()}, note=note,
+                                     comparable=self.comparable)
 
 
 def table(*, nominal: bool = False, out: str | Path | None = None, **overrides: Any) -> TableResult:

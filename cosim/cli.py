@@ -441,7 +441,7 @@ def cmd_validate(args: argparse.Namespace) -> int:
 
 
 def cmd_list(args: argparse.Namespace) -> int:
-    root = sc.SCENARIO_ROOT.parent
+    root = sc.SCENARIO_ROOT  # the names as any command takes them, from any folder
     print(f"{'scenario':<42} {'controller':<11} description")
     for path in sc.shipped():
         try:
@@ -464,6 +464,7 @@ def cmd_list(args: argparse.Namespace) -> int:
             print(f"{path.relative_to(root)!s:<42} {mode:<11} {cal.description}")
         except sc.ScenarioError as exc:
             print(f"{path.relative_to(root)!s:<42} {'invalid':<11} {str(exc).splitlines()[0]}")
+    print(f"\nEach runs by its name, from any folder (cosim run paper/twisting); the files are in {root}/")
     return EXIT_OK
 
 

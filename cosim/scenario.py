@@ -29,7 +29,7 @@ from pathlib import Path
 from typing import Annotated, Any, Literal
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, ValidationInfo, field_validator, model_validator
 
 from controller import reference as refs
 from controller.factory import CONTROLLER_DEFAULTS, EPS_DEFAULTS, load_user_class
@@ -428,8 +428,10 @@ class Scenario(Strict):
         return check_bench(value)
 
     @model_validator(mode="after")
-    def _steps(self) -> Scenario:
-        problem = steps_problem(self.duration, self.step, self.model_fields_set)
+    def _steps(self, info: ValidationInfo) -> Scenario:
+        # the keys written last (an override, a --set, a model_copy) are the ones to blame, else the file's
+        written = (info.context or {}).get("written") or self.model_fields_set
+        problem = steps_problem(self.duration, self.step, written)
         if problem is not None:
             raise Invalid(problem)
         return self
@@ -440,12 +442,17 @@ class Scenario(Strict):
         reach a run. Raises :class:`ScenarioError` in the scenario's one-line form."""
         if not update:
             return super().model_copy(deep=deep)
-        data = {**self.model_dump(exclude_unset=True), **update}
+        plain = {k: v.model_dump(exclude_unset=True) if isinstance(v, BaseModel) else v for k, v in update.items()}
+        # merged as a variant file's keys are: a mapping key by key (controller={"k1": ...} keeps the law)
+        data = merge(self.model_dump(exclude_unset=True), plain)
         fields_set = set(self.model_fields_set) | set(update)
+        label = f"{self.name} (model_copy)"
+        where = {leaf: (label, None) for leaf in leaves(plain)}
         try:
-            copy = type(self).model_validate(data)
+            copy = type(self).model_validate(data, context={"written": set(plain)})
         except ValidationError as exc:
-            raise ScenarioError(error_lines(problems(exc, type(self)), {}, f"{self.name} (model_copy)")) from None
+            raise ScenarioError(error_lines(with_steps(problems(exc, type(self)), data, set(plain)), where,
+                                            label)) from None
         object.__setattr__(copy, "__pydantic_fields_set__", fields_set)
         return copy
 
@@ -830,20 +837,27 @@ def error_lines(found: list[tuple[tuple[str, ...], str]], where: Where, source: 
     return [text for _, text in sorted(located, key=lambda item: item[0])]
 
 
-def from_data(data: dict[str, Any], where: Where | None = None, source: str = "<scenario>") -> Scenario:
-    """Validate plain data into a :class:`Scenario`; errors name the key path (and line, if known)."""
+def with_steps(found: list[tuple[tuple[str, ...], str]], data: Any, written: set[str]) -> list:
+    """``found`` and the steps' problem: pydantic checks the whole only when the parts are valid, so a
+    file with another mistake would not say that its step does not divide its duration."""
+    if not any(loc[:1] in (("duration",), ("step",)) for loc, _ in found) and isinstance(data, dict):
+        duration, step = data.get("duration", 60.0), data.get("step", 2e-4)
+        if all(isinstance(x, float) and math.isfinite(x) and x > 0 for x in (duration, step)):
+            extra = steps_problem(duration, step, written)
+            if extra is not None:
+                return [*found, extra]
+    return found
+
+
+def from_data(data: dict[str, Any], where: Where | None = None, source: str = "<scenario>",
+              written: set[str] | None = None) -> Scenario:
+    """Validate plain data into a :class:`Scenario`; errors name the key path (and line, if known).
+    ``written``: the top-level keys set last (overrides), blamed first for the steps' problem."""
     where = where or {}
     try:
-        return Scenario.model_validate(data)
+        return Scenario.model_validate(data, context={"written": written} if written else None)
     except ValidationError as exc:
-        found = problems(exc, Scenario)
-        # pydantic checks the whole before the parts are valid: the steps' problem is found here too
-        if not any(loc[:1] in (("duration",), ("step",)) for loc, _ in found) and isinstance(data, dict):
-            duration, step = data.get("duration", 60.0), data.get("step", 2e-4)
-            if all(isinstance(x, float) and math.isfinite(x) and x > 0 for x in (duration, step)):
-                extra = steps_problem(duration, step, set(data))
-                if extra is not None:
-                    found.append(extra)
+        found = with_steps(problems(exc, Scenario), data, written or set(data))
         raise ScenarioError(error_lines(found, where, source)) from None
 
 
@@ -915,6 +929,7 @@ def load(path: str | Path, overrides: Mapping[str, Any] | None = None, *, label:
         for leaf in leaves(overrides):
             for depth in range(1, len(leaf) + 1):
                 where[leaf[:depth]] = (label, None)
+        return from_data(data, where, str(path), written=set(overrides))
     return from_data(data, where, str(path))
 
 

@@ -17,29 +17,28 @@ from .plots import save_figure
 _UNITS = {"y": (1e3, "mm"), "F_ext": (1.0, "N")} | {c: (1e-5, "bar") for c in ("p_P", "p_N", "p_P_load", "p_N_load")}
 
 
-def _pyplot():
-    """pyplot on the Agg backend: the figures are files, never windows."""
-    import matplotlib
+def _subplots(rows: int, columns: int, figsize: tuple[float, float], sharex: bool = False):
+    """A figure on an Agg canvas of its own and its axes (squeezed to a 2-d array): the process's
+    matplotlib backend is left as it is (a notebook's inline figures keep showing)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg  # deferred: matplotlib, about 0.5 s
+    from matplotlib.figure import Figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
+    fig = Figure(figsize=figsize)
+    FigureCanvasAgg(fig)
+    return fig, fig.subplots(rows, columns, sharex=sharex, squeeze=False)
 
 
 def fit(result: Any, problem: dict[str, Any], path: Path) -> Path:
     """``fit.png``: the calibrated bench against the measured trace (a trace fit: each channel and its
     error over time), or each metric target and relation against its band or goal (a metrics fit).
     ``result`` is a :class:`cosim.studies.calibrate.CalibrationResult`, ``problem`` its problem."""
-    plt = _pyplot()
-
     if problem["kind"] == "metrics":
         goals = [(t["label"], key, goal, got[key])
                  for t, got in zip(problem["targets"], result.details["metrics"], strict=True)
                  for key, goal in t["metrics"].items()]
         goals += [(r["label"], expression, r, value) for r in problem["relations"]
                   for expression, value in zip(r["expressions"], result.details["relations"][r["label"]], strict=True)]
-        fig, axes = plt.subplots(len(goals), 1, figsize=(7.0, 1.0 + 0.9 * len(goals)), squeeze=False)
+        fig, axes = _subplots(len(goals), 1, (7.0, 1.0 + 0.9 * len(goals)))
         for ax, (label, key, goal, value) in zip(axes[:, 0], goals, strict=True):
             if goal["band"] is not None:
                 lo, hi = goal["band"]
@@ -56,7 +55,7 @@ def fit(result: Any, problem: dict[str, Any], path: Path) -> Path:
         return save_figure(fig, path)
     fit, n, h = problem["fit"], len(problem["u"]), problem["step"]
     t = np.arange(1, n + 1) * h
-    fig, axes = plt.subplots(2, len(fit), figsize=(4.2 * len(fit), 5.5), sharex=True, squeeze=False)
+    fig, axes = _subplots(2, len(fit), (4.2 * len(fit), 5.5), sharex=True)
     for j, c in enumerate(fit):
         factor, unit = _UNITS[c]
         error = result.residuals[j * n:(j + 1) * n] * problem["spread"][c] * math.sqrt(n)
@@ -78,11 +77,10 @@ def fit(result: Any, problem: dict[str, Any], path: Path) -> Path:
 
 def convergence(result: Any, path: Path) -> Path:
     """``convergence.png``: the loss of each evaluation and the best so far."""
-    plt = _pyplot()
-
     losses = np.array([np.nan if v is None else v for v in result.history], dtype=float)
     index = np.arange(1, losses.size + 1)
-    fig, ax = plt.subplots(figsize=(7.0, 4.0))
+    fig, axes = _subplots(1, 1, (7.0, 4.0))
+    ax = axes[0, 0]
     ax.plot(index, losses, ".", ms=3, color="0.5", label="each evaluation")
     ax.plot(index, np.fmin.accumulate(np.where(np.isnan(losses), np.inf, losses)), color="tab:blue",
             label="best so far")

@@ -72,7 +72,7 @@ IMPORT_THREAD = "cosim-import-matplotlib"
 
 
 def import_matplotlib() -> None:
-    """Import what the figures draw with, on the Agg backend (no display needed).
+    """Import what the figures draw with (Agg canvases: no display needed).
 
     It takes about a second on this project's machine: :meth:`FigureData.for_scenario` and the
     sweeps start it on a thread, so that it overlaps the runs (a loop in C without the GIL, or
@@ -80,12 +80,12 @@ def import_matplotlib() -> None:
     The drawing functions import the same modules where they use them, which waits for an import
     still under way (Python's import lock) and costs a dictionary look-up afterwards.
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
+    # The figures draw on Agg canvases of their own (FigureCanvasAgg): the process's backend is left
+    # as it is, so a notebook's inline figures still show after a run or a sweep drew its files.
+    # loaded now, used by the drawing functions
     import matplotlib.backends.backend_agg
     import matplotlib.figure
-    import matplotlib.legend
+    import matplotlib.legend  # noqa: F401
 
 
 def import_matplotlib_meanwhile() -> None:

@@ -6,7 +6,7 @@ name: synthetic
 description: recover F_c, tau_valve, u_db and phi_scale from a noisy closed-loop recording
 trace: synthetic.csv
 fit: [y, p_P, p_N, p_P_load, p_N_load]
-bench:                  # the values known on this bench: those of the paper scenarios
+bench:                  # the values known on this bench: the first reproduction's paper bench (docs/calibration.md)
   flow_model: iso6358
   psi_scale: 0.95
 parameters:             # bounds: docs/model.md §2.2's plausible ranges

@@ -47,7 +47,10 @@ def test_the_tutorial_runs_and_is_stored_without_outputs(tmp_path):
                             resources={"metadata": {"path": str(tmp_path)}}).execute()
     outputs = [o for c in nb.cells if c.cell_type == "code" for o in c.outputs]
     assert not [o for o in outputs if o.output_type == "error"]
-    assert sum("image/png" in o.get("data", {}) for o in outputs) >= 2  # the comparison and the sweep
+    images = [sum("image/png" in o.get("data", {}) for o in c.outputs) for c in nb.cells if c.cell_type == "code"]
+    plotting = [i for i, c in enumerate(c for c in nb.cells if c.cell_type == "code") if ".plot" in c.source]
+    # each figure shown once, the sweep's too: a sweep run in the notebook leaves its inline backend alone
+    assert [images[i] for i in plotting] == [1] * len(plotting) and len(plotting) >= 2, images
 
 
 @pytest.fixture(scope="module")
@@ -68,7 +71,9 @@ def test_the_trace_is_a_dataframe_indexed_by_time(short):
     trace = short.trace
     assert trace.index.name == "time" and len(trace) == short.metrics["steps"] == 2000
     assert np.array_equal(trace.index.to_numpy(), short.run.trace["time"])
-    assert np.array_equal(trace["e_y"].to_numpy(), short.run.trace["y_ref"] - short.run.trace["y"])
+    assert np.array_equal(trace["e_y"].to_numpy(), short.run.trace["e"])  # docs/model.md §7's e_y
+    assert np.allclose(trace["e_y"], trace["y"] - trace["y_ref"], rtol=0, atol=1e-15)
+    assert "e" not in trace.columns
     assert set(cosim.api.TRACE_UNITS) <= set(trace.columns)
 
 
@@ -98,6 +103,22 @@ def test_an_impossible_copy_never_reaches_a_run():
     copy = scenario.model_copy(update={"duration": 2.0})
     assert copy.n_steps == 10000 and copy.controller == scenario.controller
     assert scenario.model_copy() == scenario
+
+
+def test_a_copy_merges_as_a_variant_file_does():
+    twisting = cosim.load("paper/twisting", duration=1.0)
+    copy = twisting.model_copy(update={"controller": {"k1": 2500.0}})
+    assert copy.controller.type == "twisting" and copy.controller.k1 == 2500.0
+    assert copy.controller.k2 == twisting.controller.k2 and copy.controller.lam == twisting.controller.lam
+    with pytest.raises(cosim.ScenarioError, match=r"bench\.F_s"):  # the bench's cross-checks see the whole bench
+        twisting.model_copy(update={"bench": {"F_c": 50.0}})
+    assert twisting.model_copy(update={"bench": {"F_c": 100.0}}).bench == {**twisting.bench, "F_c": 100.0}
+
+
+def test_an_overridden_duration_is_blamed_not_the_files_step():
+    with pytest.raises(cosim.ScenarioError) as info:
+        cosim.load("paper/switching", duration=1.00003)
+    assert str(info.value).startswith("override: duration: must be a whole number of steps"), str(info.value)
 
 
 def test_a_loaded_scenario_takes_overrides():

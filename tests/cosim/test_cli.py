@@ -23,7 +23,7 @@ ROOT = sc.SCENARIO_ROOT.parent
         ([], 2, "out", "COMMAND"),
         (["run", "no/such.yaml"], 2, "err", "no/such.yaml: no such scenario file (looked for no/such.yaml and "),
         (["validate", "no/such.fmu"], 2, "err", "no/such.fmu: no such file"),
-        (["list"], 0, "out", "scenarios/paper/switching.yaml"),
+        (["list"], 0, "out", "\npaper/switching.yaml "),
         (["schema"], 0, "out", '"title": "Scenario"'),
         (["calibrate", "--help"], 0, "out", "--scheduler"),
         (["calibrate", "no/such.yaml"], 2, "err", "no/such.yaml: no such scenario file"),

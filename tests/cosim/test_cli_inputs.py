@@ -137,10 +137,10 @@ def test_list_has_headers_and_the_sweeps(capsys):
     assert cli.main(["list"]) == 0
     lines = capsys.readouterr().out.splitlines()
     assert lines[0].split() == ["scenario", "controller", "description"]
-    assert any(line.startswith("scenarios/paper/switching.yaml ") and " switching " in line for line in lines)
+    assert any(line.startswith("paper/switching.yaml ") and " switching " in line for line in lines)
     sweeps = lines.index(next(line for line in lines if line.startswith("sweep ")))
     assert lines[sweeps - 1] == "" and lines[sweeps].split()[-2:] == ["runs", "description"]
-    eps = next(line for line in lines[sweeps:] if line.startswith("scenarios/sweeps/eps-bands.yaml"))
+    eps = next(line for line in lines[sweeps:] if line.startswith("sweeps/eps-bands.yaml"))
     assert eps.split()[1] == "16"  # the 4 x 4 grid on one base
     assert "invalid" not in "\n".join(lines)
 

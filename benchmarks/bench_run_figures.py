@@ -65,8 +65,9 @@ def drawing_times(reps: int, tmp: Path) -> dict[str, float]:
     from cosim import scenario as sc
     from cosim.execution.run import run_scenario
     from cosim.reports.plots import FORMATS, paper_figures
+    from cosim.reports.run_figures import RUN_FIGURES
 
-    result = run_scenario(sc.load(SCENARIO), tmp / "in-process", keep_trace=False)
+    result = run_scenario(sc.load(SCENARIO), tmp / "in-process", keep_trace=False, figures=RUN_FIGURES)
     times = {}
     for fmt in FORMATS:
         runs = []

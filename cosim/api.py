@@ -29,6 +29,7 @@ import numpy as np
 from . import scenario as sc
 from .execution.run import RunResult, run_scenario
 from .reports import table as table_report
+from .reports.run_figures import RUN_FIGURES
 from .scenario import Scenario, ScenarioError
 
 if TYPE_CHECKING:  # pandas and matplotlib load when a trace or a figure is asked for
@@ -148,7 +149,7 @@ def run(scenario: str | Path | Scenario = "paper/switching", *, out: str | Path 
     Raises :class:`ScenarioError` for a bad scenario or override; a run that fails is a
     :class:`Result` whose ``status`` says so."""
     loaded = load(scenario, **overrides)
-    return Result(run_scenario(loaded, out, plots=plots, keep_trace=True))
+    return Result(run_scenario(loaded, out, plots=plots, keep_trace=True, figures=RUN_FIGURES))
 
 
 @dataclass

@@ -32,7 +32,7 @@ def _stopped_while_starting(signum, _frame) -> None:
 _STARTING = {}
 if threading.current_thread() is threading.main_thread():
     _STARTING = {s: signal.signal(s, _stopped_while_starting) for s in stop_signals()}
-if os.environ.get("COSIM_TEST_HOLD") == "import":  # test hook, see cosim.execution.run.HOLD_ENV
+if os.environ.get("COSIM_TEST_HOLD") == "import":  # test hook, see cosim.execution.signals.HOLD_ENV
     print("cosim: test hold at import", file=sys.stderr, flush=True)
     time.sleep(60)
 # Loaded under the handler above (hence the noqa: E402). Every module of the project a command uses is
@@ -54,6 +54,7 @@ from .execution.run import (  # noqa: E402
 from .execution.ssp import SSPError, export_ssp, run_ssp  # noqa: E402
 from .fmus import build_all  # noqa: E402
 from .reports import index_page, table  # noqa: E402
+from .reports.run_figures import RUN_FIGURES  # noqa: E402
 from .studies import sweep_schema  # noqa: E402
 from .studies.calibrate_schema import checked_trace, load_calibration  # noqa: E402
 
@@ -242,15 +243,15 @@ def cmd_run_ssp(args: argparse.Namespace) -> int:
     try:
         result = run_ssp(args.scenario, out, duration=args.duration, step=args.step, order=args.order,
                          exchange_in_initialization=args.exchange_in_initialization,
-                         nanosecond_grid=args.nanosecond_grid)
-    except SSPError as exc:
+                         nanosecond_grid=args.nanosecond_grid, keep_trace=False)
+    except (SSPError, OutputError) as exc:
         raise CliError(f"cosim: {exc}") from None
     m = result.metrics
     print(f"{m['system']}: {m['status']} after {m['steps']} of {m['steps_planned']} steps ({m['order']}); "
           f"results in {out}/")
     if not result.ok:
         print(f"cosim: {args.scenario}: {result.status}: {result.error}", file=sys.stderr)
-        return EXIT_INTERRUPTED if result.status == "interrupted" else EXIT_RUN_FAILED
+        return _exit_code(result)
     return EXIT_OK
 
 
@@ -280,7 +281,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     update, close = _progress(scenario.n_steps, scenario.name)
     try:
         with _output_errors():
-            result = run_scenario(scenario, out, progress=update, keep_trace=False)
+            result = run_scenario(scenario, out, progress=update, keep_trace=False, figures=RUN_FIGURES)
     finally:
         close()
     _write_index(result, out)
@@ -326,7 +327,8 @@ def cmd_table(args: argparse.Namespace) -> int:
         update, close = _progress(scenario.n_steps, scenario.name)
         try:
             with _output_errors():
-                result = run_scenario(scenario, out / scenario.name, progress=update, keep_trace=False)
+                result = run_scenario(scenario, out / scenario.name, progress=update, keep_trace=False,
+                                      figures=RUN_FIGURES)
         finally:
             close()
         print(_summary(result), file=sys.stderr)

@@ -95,11 +95,12 @@ def _run(job: tuple[str, dict, str | None, bool, float | None]) -> dict:
     global DURATION
     path, change, out, theorem, DURATION = job
     from cosim.execution.run import run_scenario
+    from cosim.reports.run_figures import RUN_FIGURES
 
     s = _scenario(Path(path), change)
     if out is None:
         s = sc.from_data({**s.resolved(), "output": {"every": 1, "plots": False, "trace": False}})
-    result = run_scenario(s, out)
+    result = run_scenario(s, out, figures=RUN_FIGURES)
     metrics = {k: result.metrics[k] for k in ("energy", "mean_abs_error", "std_u", "mean_alpha", "status", "wall_s")}
     if theorem:
         metrics["theorem"] = _theorem(result)

@@ -24,6 +24,7 @@ import copy
 import math
 import os
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -80,8 +81,8 @@ class TraceWriter:
     MAX_PENDING = 4
 
     def __init__(self, path: Path, columns: tuple[str, ...], fmt: str = "csv", name: str | None = None) -> None:
-        from concurrent.futures import ThreadPoolExecutor
-
+        # pyarrow when a trace is written, not at import: 80 ms (pyarrow.csv 90, pyarrow.parquet
+        # 290, python -X importtime here) that a run without a trace file (a sweep's) never needs
         import pyarrow as pa
 
         if fmt not in ("csv", "parquet"):
@@ -118,7 +119,7 @@ class TraceWriter:
             self._fail(exc)
 
     def _write(self, columns: list[np.ndarray], tag) -> None:
-        import pyarrow as pa
+        import pyarrow as pa  # deferred: see __init__
         import pyarrow.csv as pa_csv
 
         start = time.thread_time()
@@ -126,7 +127,7 @@ class TraceWriter:
         if self.format == "csv":
             pa_csv.write_csv(arrow, self._file, pa_csv.WriteOptions(include_header=False))
         else:
-            import pyarrow.parquet as pq
+            import pyarrow.parquet as pq  # deferred: see __init__, and only a Parquet trace needs it
 
             if self._parquet is None:
                 # doubles rarely repeat: no dictionary; their bytes split by significance compress
@@ -280,8 +281,6 @@ class Recorder:
     trace_name: str | None = None  # its name in messages
     reducers: tuple = ()
     sums: MetricSums = field(default_factory=MetricSums)
-    _rows: list[list[float]] = field(default_factory=list)
-    _applied: list[list[float]] = field(default_factory=list)
     _k0: int = 0
     _chunks: list[np.ndarray] = field(default_factory=list)
     _writer: TraceWriter | None = None
@@ -298,28 +297,13 @@ class Recorder:
         if self.csv_path is not None:
             self._writer = TraceWriter(self.csv_path, TRACE_COLUMNS, self.trace_format, self.trace_name)
 
-    def observe(self, k: int, bus_k: list[float], control, applied: list[list[float]]) -> None:
-        self._rows.append(bus_k)
-        self._applied.append(applied[0] + applied[1] if len(applied) == 2 else sum(applied, ()))
-        if len(self._rows) == CHUNK:
-            self.flush()
-
     def observe_rows(self, rows: np.ndarray, n_bus: int) -> None:
-        """A block of steps at once (from the native kernel): each row is the bus at ``t_k``
+        """A block of steps at once (from the master's stepper): each row is the bus at ``t_k``
         followed by the inputs given to the slaves. Blocks come in chunks of ``CHUNK`` steps."""
         start = time.perf_counter()
-        self.flush()
         if rows.shape[0]:
             self._fold(rows[:, :n_bus], rows[:, n_bus:])
         self.busy_s += time.perf_counter() - start
-
-    def flush(self) -> None:
-        """Fold the buffered rows into the metrics and the trace."""
-        if not self._rows:
-            return
-        self._fold(np.array(self._rows, dtype=float), np.array(self._applied, dtype=float))
-        self._rows.clear()
-        self._applied.clear()
 
     def _fold(self, bus: np.ndarray, applied: np.ndarray) -> None:
         n = bus.shape[0]
@@ -343,22 +327,19 @@ class Recorder:
         self._k0 += n
 
     def close(self) -> None:
-        """Fold the last rows and close the trace file; raises :class:`TraceError` if writing it failed."""
-        try:
-            self.flush()
-        finally:
-            if self._writer is not None:
-                start = time.perf_counter()
-                try:
-                    self._writer.close()
-                finally:
-                    self.close_wait_s = time.perf_counter() - start
-                    self.writer_cpu_s = self._writer.cpu_s
-                    self._writer = None
+        """Close the trace file; raises :class:`TraceError` if writing it failed."""
+        if self._writer is not None:
+            start = time.perf_counter()
+            try:
+                self._writer.close()
+            finally:
+                self.close_wait_s = time.perf_counter() - start
+                self.writer_cpu_s = self._writer.cpu_s
+                self._writer = None
 
     @property
     def steps(self) -> int:
-        return self._k0 + len(self._rows)
+        return self._k0
 
     def trace(self) -> dict[str, np.ndarray]:
         """The recorded trace as arrays by column name."""

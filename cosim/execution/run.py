@@ -2,8 +2,14 @@
 
 :func:`run_scenario` is the API the CLI, the table, the sweeps and the tests call. It returns a
 :class:`RunResult` (trace, metrics, scenario, status) and, given an output folder, writes
-``trace.csv`` (or ``trace.parquet``), ``metrics.json``, ``scenario.yaml`` and the figures there,
-each atomically (under a unique temporary name, then renamed).
+``trace.csv`` (or ``trace.parquet``), ``metrics.json``, ``scenario.yaml`` there, each atomically
+(under a unique temporary name, then renamed), and the figures if the caller gives a drawer
+(:class:`Figures`; ``cosim run`` gives the reports', :data:`cosim.reports.run_figures.RUN_FIGURES`).
+
+The parts of a run: :func:`wire` (the scenario's system on a :class:`~.master.Master`),
+:class:`~.folder.RunFolder` (the output folder's guarantees), :func:`_step` (the master run with
+the recorder), :func:`outcome` (the status and the metrics, from whatever ended the run), then the
+trace kept and ``metrics.json`` written by the folder, and the figures (:func:`_draw`).
 
 Whatever stops a run, the folder ends with its complete results, or with a trace of whole rows
 and a ``metrics.json`` whose ``status`` (``failed``, ``interrupted``), ``error`` and
@@ -17,36 +23,50 @@ and a ``metrics.json`` whose ``status`` (``failed``, ``interrupted``), ``error``
 One folder, one run: a run holds the folder's lock file (``.cosim.lock``, ``flock``, released when
 the process ends, even by SIGKILL) and another run into it is refused. A run starts by removing
 an earlier run's trace and figures and the temporary files of a run that was killed, then writes
-``scenario.yaml`` and a ``metrics.json`` saying ``running``.
+``scenario.yaml`` and a ``metrics.json`` saying ``running`` (:mod:`cosim.execution.folder`).
 """
 
 from __future__ import annotations
 
 import contextlib
-import fcntl
-import json
 import math
 import os
 import platform
-import sys
-import tempfile
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 
 from controller import reference as refs
+from controller import theorem
 from controller.base import Controller, ControlOutput
+from controller.factory import EPS_DEFAULTS
+from controller.factory import make_controller as controller_from_config
+from fmu_plant import physics
 
+from ..fmus import build_all
 from ..scenario import Scenario, ScenarioError
-from .files import atomic_write, make_ordinary, temp_name
+from .folder import (
+    LOCK_NAME,
+    RESERVE_BYTES,
+    TRACE_FILES,
+    NotAFolderError,
+    OutputError,
+    RunFolder,
+    check_output_folder,
+    metrics_text,
+)
 from .master import ControllerError, Interrupted, Master
 from .recorder import PAPER_PHASES, MetricSums, Recorder, TraceError
-from .signals import StopSignals
+from .signals import HOLD_ENV, StopSignals, hold_for_test
 from .slaves import DirectFMUSlave, FMUSlave, Slave, SlaveError
+
+__all__ = ["BENCH_OUTPUTS", "HOLD_ENV", "LOCK_NAME", "RESERVE_BYTES", "TRACE_FILES", "Figures", "NotAFolderError",
+           "OutputError", "RunResult", "build_master", "check_output_folder", "default_slaves", "folder_files",
+           "make_controller", "metrics_text", "run_scenario", "theorem_bounds", "wire"]
 
 BENCH_OUTPUTS = ("y", "v", "a", "p_P", "p_N", "p_P_load", "p_N_load", "F_ext")
 
@@ -64,7 +84,7 @@ class RunResult:
     files: list[Path] = field(default_factory=list)
     #: the signal that interrupted the run (SIGINT, SIGTERM), if one did
     signal: int | None = None
-    figures: Any = None  #: the reduced data the figures were drawn from (cosim.reports.plots.FigureData)
+    figures: Any = None  #: the reduced data the figures were drawn from (what :meth:`Figures.prepare` gave)
 
     @property
     def ok(self) -> bool:
@@ -101,13 +121,11 @@ def load_reference(scenario: Scenario) -> np.ndarray:
 
 def make_controller(scenario: Scenario) -> Controller:
     """The scenario's controller (a paper law or a user class) with its sensing chain."""
-    from controller.factory import make_controller as factory
-
     cfg = scenario.controller.model_dump(exclude_none=True)
     if not cfg.get("params"):
         cfg.pop("params", None)
     try:
-        return factory(cfg, scenario.sensing.model_dump(), Ts=scenario.step, seed=scenario.seed)
+        return controller_from_config(cfg, scenario.sensing.model_dump(), Ts=scenario.step, seed=scenario.seed)
     except (ValueError, TypeError, ImportError, AttributeError) as exc:
         raise ScenarioError(f"{scenario.name}: controller: {exc}") from None
 
@@ -122,8 +140,6 @@ def default_slaves(
     the baseline of the benchmark); both give bit-identical results. ``reuse``: slaves that keep
     their FMU instance from one run to the next (reset in between, see :class:`FMUSlave`).
     """
-    from cosim.fmus import build_all
-
     paths = build_all() if fmu_dir is None else {
         "ElectropneumaticBench": fmu_dir / "ElectropneumaticBench.fmu",
         "LoadForcePID": fmu_dir / "LoadForcePID.fmu",
@@ -174,113 +190,47 @@ def build_master(
     return master, y_ref, columns
 
 
-class OutputError(Exception):
-    """An output folder a run cannot write into, or one another run is using; ``str()`` is one line."""
+class Figures(Protocol):
+    """What draws a run's figures, after its trace, from data reduced while the run streams: the
+    run asks nothing else of it (the project's drawer is :data:`cosim.reports.run_figures.RUN_FIGURES`,
+    which ``cosim run`` passes)."""
+
+    #: the drawer's own error, whose message is whole (``Type: text``); others are worded here
+    error: type[Exception]
+
+    def prepare(self, scenario: Scenario) -> Any:
+        """The data the figures are drawn from, with its ``reducers`` (fed every chunk of steps)."""
+
+    def draw(self, data: Any, out: Path, fmt: str) -> list[Path]:
+        """The figures drawn from ``data`` into ``out``; the files written."""
+
+    def skip(self) -> None:
+        """This run draws none (a drawing process waiting for them may stop)."""
 
 
-class NotAFolderError(OutputError):
-    """An output folder that is a file, or is under one: a mistake in the command, not the disk's."""
+@dataclass
+class Wiring:
+    """A scenario's system, wired (:func:`wire`): the master, the reference, the trace's columns
+    and the slaves' parameters."""
+
+    master: Master
+    reference: refs.Chunks
+    columns: dict[str, tuple[str, int]]
+    parameters: dict[str, dict[str, float]]
 
 
-#: The lock file of an output folder (``flock``: the kernel releases it when its process ends, however).
-LOCK_NAME = ".cosim.lock"
-#: Disk space a run keeps from its start for ``metrics.json``, so that a full disk still lets it say why.
-RESERVE_BYTES = 256 * 1024
-TRACE_FILES = {"csv": "trace.csv", "parquet": "trace.parquet"}
-#: The environment variable of the test hook :func:`_hold` (tests/cosim/test_reliability.py).
-HOLD_ENV = "COSIM_TEST_HOLD"
-
-
-def check_output_folder(out: Path) -> None:
-    """Make ``out`` if missing and check that a run can write into it; else raise
-    :class:`OutputError` in one line (a file there or above it: :class:`NotAFolderError`; a read-only
-    disk, no permission)."""
-    for folder in (out, *out.parents):
-        if os.path.lexists(folder):
-            if not folder.is_dir():
-                what = "" if folder == out else f"{folder} "
-                raise NotAFolderError(f"{out}: {what}is a file, not a folder")
-            break
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-        fd, probe = tempfile.mkstemp(dir=out, prefix=".cosim-probe.", suffix=".part")
-        os.close(fd)
-        os.unlink(probe)
-    except OSError as exc:
-        raise OutputError(f"{out}: cannot write into this folder: {exc.strerror or exc}") from None
-
-
-def metrics_text(metrics: dict[str, Any]) -> str:
-    """``metrics.json``'s text."""
-    return json.dumps(metrics, indent=2, allow_nan=False) + "\n"
-
-
-def _write_metrics(out: Path, metrics: dict[str, Any]) -> None:
-    atomic_write(out / "metrics.json", metrics_text(metrics))
-
-
-@contextlib.contextmanager
-def _one_run(out: Path) -> Iterator[None]:
-    """Hold ``out``'s lock for a run, or refuse if another run holds it. Temporary files left
-    there (by a run that was killed) are removed once the lock is held. The lock file is removed
-    before it is released; a run that locked a file since removed takes the new one."""
-    path = out / LOCK_NAME
-    while True:
-        try:
-            fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
-        except OSError as exc:
-            raise OutputError(f"{out}: cannot write into this folder: {exc.strerror or exc}") from None
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            holder = os.pread(fd, 32, 0).decode(errors="replace").strip()
-            os.close(fd)
-            by = f" (pid {holder})" if holder else ""
-            raise OutputError(f"{out}: another run is writing into this folder{by}; one folder, one run") from None
-        try:
-            if os.fstat(fd).st_ino == os.stat(path).st_ino:
-                break
-        except FileNotFoundError:
-            pass
-        os.close(fd)
-    try:
-        try:
-            os.ftruncate(fd, 0)
-            os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
-        except OSError:  # the pid only serves the message above: a full disk must not stop the run
-            pass
-        for stale in out.glob(".*.part"):
-            if stale.is_file():
-                stale.unlink(missing_ok=True)
-        yield
-    finally:
-        path.unlink(missing_ok=True)
-        os.close(fd)
-
-
-def _forget_previous(out: Path) -> None:
-    """Remove an earlier run's trace and figures from ``out`` (the files its metrics.json lists),
-    so that none of them sits beside this run's results."""
-    try:
-        earlier = json.loads((out / "metrics.json").read_text(encoding="utf-8")).get("files", [])
-    except (OSError, ValueError, AttributeError):
-        earlier = []
-    for name in {*TRACE_FILES.values(), *(n for n in earlier if isinstance(n, str))}:
-        if name == Path(name).name and not name.startswith("."):
-            (out / name).unlink(missing_ok=True)
-
-
-def _hold(point: str, stop: StopSignals) -> None:
-    """A test hook: with ``COSIM_TEST_HOLD=<point>`` in the environment, say so on stderr and wait
-    here (60 s at most) for a signal, so that a test can send one at this moment of the run.
-    Points: ``setup`` (before the first step), ``trace`` (after the last step, before the trace
-    is closed), ``figures`` (before the figures)."""
-    if os.environ.get(HOLD_ENV) != point:
-        return
-    print(f"cosim: test hold at {point}", file=sys.stderr, flush=True)
-    deadline = time.monotonic() + 60
-    while stop.signal is None and time.monotonic() < deadline:
-        time.sleep(0.01)
+def wire(scenario: Scenario, slaves: tuple[Slave, Slave | None] | None = None,
+         controller: Controller | None = None, timing: bool = False) -> Wiring:
+    """The scenario's system: its controller and slaves (the defaults unless given) on a master."""
+    controller = controller or make_controller(scenario)
+    bench, pid = slaves or default_slaves(scenario)
+    master, y_ref, columns = build_master(scenario, bench, pid, controller)
+    master.timing = timing
+    master.on_out_of_domain = scenario.master.on_out_of_domain
+    parameters = {bench.name: dict(scenario.bench)}
+    if pid is not None:
+        parameters[pid.name] = dict(scenario.load.pid)
+    return Wiring(master, y_ref, columns, parameters)
 
 
 def run_scenario(
@@ -293,6 +243,7 @@ def run_scenario(
     plots: bool | None = None,
     keep_trace: bool = True,
     timing: bool = False,
+    figures: Figures | None = None,
 ) -> RunResult:
     """Run ``scenario``; write its results into ``out_dir`` when given (see the module doc).
 
@@ -301,6 +252,9 @@ def run_scenario(
     rows): it only streams to the trace file, if the run writes one, and memory stays flat in the
     run length. The figures never need the trace: they are drawn from envelopes reduced while the
     run streams.
+
+    ``figures``: the drawer of the run's figures (:class:`Figures`), drawn into ``out_dir`` when
+    ``plots`` (by default the scenario's ``output.plots``) says so; without one, none are drawn.
 
     ``timing``: sum the time spent in each part (the compiled controller and each FMU, timed by
     the C kernel, then the recorder and the trace writer) into ``metrics["timings_s"]``; the clock
@@ -312,72 +266,86 @@ def run_scenario(
     ``interrupted``; one during the figures stops them.
     """
     out = Path(out_dir) if out_dir is not None else None
-    with StopSignals() as stop, contextlib.ExitStack() as folder:
-        if out is not None:
-            check_output_folder(out)
-            folder.enter_context(_one_run(out))
-        return _run(scenario, out, stop, slaves=slaves, controller=controller, progress=progress,
-                    plots=plots, keep_trace=keep_trace, timing=timing)
+    with StopSignals() as stop, contextlib.ExitStack() as stack:
+        folder = stack.enter_context(RunFolder(out)) if out is not None else None
+        return _run(scenario, folder, stop, wire(scenario, slaves, controller, timing), progress=progress,
+                    draw=(plots if plots is not None else scenario.output.plots), keep_trace=keep_trace,
+                    timing=timing, figures=figures)
 
 
-def _run(scenario: Scenario, out: Path | None, stop: StopSignals, *, slaves, controller, progress, plots,
-         keep_trace, timing) -> RunResult:
-    controller = controller or make_controller(scenario)
-    bench, pid = slaves or default_slaves(scenario)
-    master, y_ref, columns = build_master(scenario, bench, pid, controller)
-    master.timing = timing
-    master.on_out_of_domain = scenario.master.on_out_of_domain
-    fmt = scenario.output.format
-    trace_name = TRACE_FILES[fmt]
-    draw = plots if plots is not None else scenario.output.plots
-    figures = None
-    if draw and out is not None:
-        from ..reports import drawing
-
-        figures = drawing.figure_data(scenario)
-    else:
-        from ..reports import drawing
-
-        drawing.dismiss()  # a cosim run's drawing process (cosim.reports.drawing) has nothing to do
-    reserve = part = None
-    recorder_args = dict(step=scenario.step, columns=columns, reference=y_ref, every=scenario.output.every,
-                         keep=keep_trace, trace_format=fmt, trace_name=trace_name,
-                         sums=MetricSums(PAPER_PHASES if scenario.reference.kind == "paper" else None),
-                         reducers=figures.reducers if figures is not None else ())
-    try:
-        if out is not None:
-            reserve = temp_name(out / ".reserve")
-            reserve.write_bytes(bytes(RESERVE_BYTES))
-            _forget_previous(out)
-            atomic_write(out / "scenario.yaml", scenario.to_yaml())
-            _write_metrics(out, {"status": "running", "scenario": scenario.name, "pid": os.getpid(),
-                                 "steps_planned": scenario.n_steps})
-            part = temp_name(out / trace_name) if scenario.output.trace else None
-        recorder = Recorder(**recorder_args, csv_path=part)
-    except OSError as exc:
-        for path in (reserve, part):
-            if path is not None:
-                path.unlink(missing_ok=True)
-        raise OutputError(f"{out}: cannot write the run's results: {exc.strerror or exc}") from None
-    parameters = {bench.name: dict(scenario.bench)}
-    if pid is not None:
-        parameters[pid.name] = dict(scenario.load.pid)
-    status, error, stage = "ok", None, "stepping"
-    trace_failed = False
+def _run(scenario: Scenario, folder: RunFolder | None, stop: StopSignals, wiring: Wiring, *, progress, draw: bool,
+         keep_trace: bool, timing: bool, figures: Figures | None) -> RunResult:
+    data = None
+    if figures is not None:
+        if draw and folder is not None:
+            data = figures.prepare(scenario)
+        else:
+            figures.skip()
+    recorder, part = _start(scenario, folder, wiring, keep_trace, data)
     wall0 = time.perf_counter()
-    _hold("setup", stop)
+    hold_for_test("setup", stop)
+    status, error = _step(scenario, wiring, recorder, progress, stop)
+    hold_for_test("trace", stop)
+    metrics, trace, trace_failed = outcome(scenario, wiring.master, recorder, status, error, stop, wall0, timing)
+    result = RunResult(scenario, trace, metrics, metrics["status"], metrics["error"],
+                       folder.path if folder is not None else None, signal=stop.signal, figures=data)
+    if folder is not None:
+        if part is not None:
+            folder.keep(part, TRACE_FILES[scenario.output.format])
+        _finish(result, folder)
+        if data is not None and result.status != "interrupted" and not trace_failed:
+            _draw(result, folder, stop, figures)
+    return result
+
+
+def _start(scenario: Scenario, folder: RunFolder | None, wiring: Wiring, keep_trace: bool,
+           data: Any) -> tuple[Recorder, Path | None]:
+    """The recorder of the run and the temporary name its trace streams to; with a folder, the
+    run's start written into it (scenario.yaml, metrics.json saying running)."""
+    fmt = scenario.output.format
+    part = None
+    recorder_args = dict(step=scenario.step, columns=wiring.columns, reference=wiring.reference,
+                         every=scenario.output.every, keep=keep_trace, trace_format=fmt, trace_name=TRACE_FILES[fmt],
+                         sums=MetricSums(PAPER_PHASES if scenario.reference.kind == "paper" else None),
+                         reducers=data.reducers if data is not None else ())
+    if folder is None:
+        return Recorder(**recorder_args), None
     try:
-        master.run(scenario.n_steps, parameters, observers=[recorder], progress=progress, stop=stop)
+        folder.start({"scenario.yaml": scenario.to_yaml()},
+                     {"status": "running", "scenario": scenario.name, "pid": os.getpid(),
+                      "steps_planned": scenario.n_steps})
+        part = folder.temporary(TRACE_FILES[fmt]) if scenario.output.trace else None
+        return Recorder(**recorder_args, csv_path=part), part
+    except OSError as exc:
+        raise folder.error(exc) from None
+
+
+def _step(scenario: Scenario, wiring: Wiring, recorder: Recorder, progress,
+          stop: StopSignals) -> tuple[str, str | None]:
+    """The master run with the recorder observing it: ``(status, error)`` of its ending."""
+    try:
+        wiring.master.run(scenario.n_steps, wiring.parameters, observers=[recorder], progress=progress, stop=stop)
     except Interrupted as exc:
-        status, error = "interrupted", str(exc)
+        return "interrupted", str(exc)
     except TraceError:
-        pass  # said below, by close()
+        pass  # said by outcome(), when the recorder closes
     except (SlaveError, ControllerError) as exc:
-        status, error = "failed", str(exc)
+        return "failed", str(exc)
     except Exception as exc:  # a bug: keep what was computed, say why
-        status, error = "failed", f"{type(exc).__name__}: {exc}"
-    _hold("trace", stop)
+        return "failed", f"{type(exc).__name__}: {exc}"
+    return "ok", None
+
+
+def outcome(scenario: Scenario, master: Master, recorder: Recorder, status: str, error: str | None,
+            stop: StopSignals, wall0: float,
+            timing: bool = False) -> tuple[dict[str, Any], dict[str, np.ndarray], bool]:
+    """The run's ``metrics.json``, its trace and whether writing the trace failed, from how the
+    stepping ended (``status``, ``error``): the trace closed (a full disk cuts it back to its
+    whole rows, and the metrics are then those of the steps in it), a signal after the last step,
+    metrics that are not finite. ``wall0``: the clock (``time.perf_counter``) at the start."""
+    stage = "stepping"
     steps = trace_rows = None
+    trace_failed = False
     try:
         recorder.close()
     except TraceError as exc:  # a full disk: the metrics are those of the steps in the file
@@ -426,44 +394,37 @@ def _run(scenario: Scenario, out: Path | None, stop: StopSignals, *, slaves, con
     trace = recorder.trace()
     if trace_failed:  # what is in memory beyond the file is not the run's result
         trace = {c: v[:trace_rows] for c, v in trace.items()}
-    result = RunResult(scenario, trace, metrics, status, error, out, signal=stop.signal, figures=figures)
-    if out is None:
-        return result
-    reserve.unlink(missing_ok=True)  # its room is for what follows
-    if part is not None and part.exists():
-        make_ordinary(part)
-        os.replace(part, out / trace_name)
-        result.files.append(out / trace_name)
-    result.files += [out / "scenario.yaml", out / "metrics.json"]
-    _finish(result, out)
-    if figures is not None and status != "interrupted" and not trace_failed:
-        from ..reports import drawing
+    return metrics, trace, trace_failed
 
-        try:
-            with stop.raising():
-                _hold("figures", stop)
-                result.files += drawing.draw(figures, out, scenario.output.figure_format)
-        except KeyboardInterrupt:
-            why = f"interrupted by {stop.name} while drawing the figures"
-            result.signal = stop.signal
-            if result.status == "ok":
-                result.status = metrics["status"] = "interrupted"
-                result.error = metrics["error"] = f"{why}; the trace and the metrics are complete"
-                metrics["stopped_while"] = "drawing the figures"
-            else:  # a failed run's figures: its failure stays the reason
-                result.error = metrics["error"] = f"{result.error}; {why}"
-        except drawing.FigureError as exc:  # the drawing process's error, "Type: text" as below
-            metrics["plot_error"] = str(exc)
-        except Exception as exc:  # the run and its numbers stand without figures
-            metrics["plot_error"] = f"{type(exc).__name__}: {exc}"
-        _finish(result, out)
-    return result
+
+def _draw(result: RunResult, folder: RunFolder, stop: StopSignals, figures: Figures) -> None:
+    """The figures drawn into the folder, then ``metrics.json`` again (listing them, or saying why
+    they are not there: a signal, the drawer's error)."""
+    metrics = result.metrics
+    try:
+        with stop.raising():
+            hold_for_test("figures", stop)
+            folder.add(figures.draw(result.figures, folder.path, result.scenario.output.figure_format))
+    except KeyboardInterrupt:
+        why = f"interrupted by {stop.name} while drawing the figures"
+        result.signal = stop.signal
+        if result.status == "ok":
+            result.status = metrics["status"] = "interrupted"
+            result.error = metrics["error"] = f"{why}; the trace and the metrics are complete"
+            metrics["stopped_while"] = "drawing the figures"
+        else:  # a failed run's figures: its failure stays the reason
+            result.error = metrics["error"] = f"{result.error}; {why}"
+    except figures.error as exc:  # the drawer's own error, "Type: text" as below
+        metrics["plot_error"] = str(exc)
+    except Exception as exc:  # the run and its numbers stand without figures
+        metrics["plot_error"] = f"{type(exc).__name__}: {exc}"
+    _finish(result, folder)
 
 
 def folder_files(result: RunResult) -> dict[str, bytes]:
     """The files a run into a folder would have written, for a run made without one
     (``out_dir=None``) whose scenario writes no trace and draws no figures: ``scenario.yaml`` and
-    ``metrics.json``, the same bytes (``metrics["files"]`` set as :func:`_finish` sets it)."""
+    ``metrics.json``, the same bytes (``metrics["files"]`` set as :meth:`RunFolder.finish` sets it)."""
     output = result.scenario.output
     if output.trace or output.plots:
         raise ValueError(f"{result.scenario.name}: a run with a trace file or figures needs its folder")
@@ -473,16 +434,12 @@ def folder_files(result: RunResult) -> dict[str, bytes]:
                     strict=True))
 
 
-def _finish(result: RunResult, out: Path) -> None:
+def _finish(result: RunResult, folder: RunFolder) -> None:
     """Write ``metrics.json`` listing the run's files; if it cannot be written (a full disk),
-    remove the one that says ``running`` and say why in the result."""
-    result.metrics["files"] = [p.name for p in result.files]
-    try:
-        _write_metrics(out, result.metrics)
-    except OSError as exc:
-        (out / "metrics.json").unlink(missing_ok=True)
-        result.files = [p for p in result.files if p.name != "metrics.json"]
-        reason = f"metrics.json could not be written: {exc.strerror or exc}"
+    no ``metrics.json`` says ``running`` and the result says why."""
+    reason = folder.finish(result.metrics)
+    result.files = folder.files
+    if reason is not None:
         if result.status == "ok":
             result.status = result.metrics["status"] = "failed"
         result.error = result.metrics["error"] = f"{result.error}; {reason}" if result.error else reason
@@ -496,15 +453,11 @@ def theorem_bounds(result: RunResult, t_from: float = 1.0):
     reference's exact derivatives. A law without bands (twisting, linear) is checked with the
     switching law's bands, the paper's (0.01, 0.9).
     """
-    from controller.factory import EPS_DEFAULTS
-    from controller.theorem import estimate_bounds
-    from fmu_plant import physics
-
     s = result.scenario
     ref = position_reference(s)[:, : result.trace["time"].size]
     trace = {**result.trace, "t": result.trace["time"], "dy_ref": ref[1], "ddy_ref": ref[2], "dddy_ref": ref[3]}
     params = {**physics.bench_defaults(), "flow_model": physics.FLOW_MODELS["iso6358"], **s.bench}
     params["flow_model"] = int(params["flow_model"])
     c = {**EPS_DEFAULTS["switching"], **s.resolved()["controller"]}
-    est = estimate_bounds(trace, params, lam=c["lam"], k1=c["k1"], k2=c["k2"], t_from=t_from)
+    est = theorem.estimate_bounds(trace, params, lam=c["lam"], k1=c["k1"], k2=c["k2"], t_from=t_from)
     return est, c["k1"], c["k2"], c["eps_s"], c["eps_sd"]

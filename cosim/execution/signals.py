@@ -5,8 +5,11 @@ This module loads nothing heavy: the command line imports it before anything els
 
 from __future__ import annotations
 
+import os
 import signal
+import sys
 import threading
+import time
 
 
 def stop_signals() -> tuple[signal.Signals, ...]:
@@ -68,3 +71,20 @@ class _Raising:
 
     def __exit__(self, *exc) -> None:
         self._stop._raise = False
+
+
+#: The environment variable of the test hook :func:`hold_for_test` (tests/cosim/test_reliability.py).
+HOLD_ENV = "COSIM_TEST_HOLD"
+
+
+def hold_for_test(point: str, stop: StopSignals) -> None:
+    """A test hook: with ``COSIM_TEST_HOLD=<point>`` in the environment, say so on stderr and wait
+    here (60 s at most) for a signal, so that a test can send one at this moment of a run.
+    Points: ``setup`` (before the first step), ``trace`` (after the last step, before the trace
+    is closed), ``figures`` (before the figures)."""
+    if os.environ.get(HOLD_ENV) != point:
+        return
+    print(f"cosim: test hold at {point}", file=sys.stderr, flush=True)
+    deadline = time.monotonic() + 60
+    while stop.signal is None and time.monotonic() < deadline:
+        time.sleep(0.01)

@@ -30,8 +30,20 @@ import shutil
 import tempfile
 import weakref
 from collections.abc import Callable, Mapping, Sequence
+from ctypes import byref, c_double, c_int, c_size_t, c_uint, c_void_p
+from multiprocessing import util
 from pathlib import Path
 from typing import Any, Protocol, runtime_checkable
+
+from fmpy import calloc, extract, free, read_model_description
+from fmpy.fmi2 import (
+    FMU2Slave,
+    fmi2CallbackAllocateMemoryTYPE,
+    fmi2CallbackFreeMemoryTYPE,
+    fmi2CallbackFunctions,
+    fmi2CallbackLoggerTYPE,
+)
+from fmpy.logging import addLoggerProxy
 
 
 class SlaveError(RuntimeError):
@@ -145,8 +157,6 @@ class FMUSlave:
         logger: Callable[[str], None] | None = None,
         reuse: bool = False,
     ) -> None:
-        from fmpy import read_model_description
-
         self.path = Path(path)
         self.name = name
         if not self.path.exists():
@@ -225,17 +235,6 @@ class FMUSlave:
         return True
 
     def _instantiate(self) -> None:
-        from ctypes import byref
-
-        from fmpy import calloc, extract, free
-        from fmpy.fmi2 import (
-            FMU2Slave,
-            fmi2CallbackAllocateMemoryTYPE,
-            fmi2CallbackFreeMemoryTYPE,
-            fmi2CallbackFunctions,
-        )
-        from fmpy.logging import addLoggerProxy
-
         self.log.clear()
         self._unzipdir = extract(str(self.path), tempfile.mkdtemp(prefix=f"cosim-{self.name}-"))
         _unzipped(self._unzipdir)
@@ -318,8 +317,6 @@ def _unzipped(folder: str) -> None:
     the ``atexit`` handlers, but after multiprocessing's own finalisers: register there too, once
     per process (a fork starts with the registry emptied)."""
     global _finalized_in
-    from multiprocessing import util
-
     _UNZIPPED.add(folder)
     if _finalized_in != os.getpid():
         util.Finalize(None, _remove_unzipped, exitpriority=10)
@@ -347,8 +344,6 @@ def _register_logging(slave: FMUSlave) -> int:
 @functools.cache
 def _log_dispatcher():
     """The process's one FMU logger: hands each message to the slave whose instance sent it."""
-    from fmpy.fmi2 import fmi2CallbackLoggerTYPE
-
     def dispatch(environment, instance_name, status, category, message):
         slave = _logging_slaves.get(environment or 0)
         if slave is not None:
@@ -431,8 +426,6 @@ class DirectFMUSlave(FMUSlave):
     """
 
     def enter_initialization(self, start_time: float, parameters: Mapping[str, float]) -> None:
-        from ctypes import c_double, c_int, c_size_t, c_uint, c_void_p
-
         super().enter_initialization(start_time, parameters)
         dll = self._fmu.dll
         # Fresh function objects: FMPy's own carry argtypes and Python wrappers.

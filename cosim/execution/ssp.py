@@ -9,10 +9,12 @@ experiment (``org.pneumatic-cosim.master``); other tools ignore it.
 :func:`run_ssp` runs any SSP whose components are FMI 2.0 Co-Simulation FMUs with the project's
 master and its C kernel (:mod:`cosim.execution.master`): components in the order of the file,
 Gauss-Seidel or Jacobi, every connection a copy of a Real output into a Real input, the bound
-parameters set before initialisation. It writes ``trace.csv``, one row per communication point
-``t_0 .. t_N`` of every connected output as it is on the bus at that time, and ``metrics.json``
-(docs/model.md §5's metrics when the system has a ``controller.u`` wired into a bench ``u``, a
-``y`` and a ``y_ref``).
+parameters set before initialisation. Into its output folder, a
+:class:`~cosim.execution.folder.RunFolder` as a scenario run's (locked, ``metrics.json`` on every
+ending), it streams ``trace.csv`` (:class:`SSPRecorder`), one row per communication point
+``t_0 .. t_N`` of every connected output as it is on the bus at that time, and writes
+``metrics.json`` (docs/model.md §5's metrics when the system has a ``controller.u`` wired into a
+bench ``u``, a ``y`` and a ``y_ref``).
 
 Why the exported order reproduces the native run bit for bit: the controller FMU samples its
 inputs when it steps (or when they are set, for the direct feedthrough) and holds its command
@@ -31,8 +33,8 @@ and time in whole nanoseconds (``nanosecond_grid``); it ignores Enumeration vari
 
 from __future__ import annotations
 
+import contextlib
 import io
-import json
 import math
 import os
 import shutil
@@ -45,10 +47,19 @@ from typing import Any
 from xml.sax.saxutils import quoteattr
 
 import numpy as np
+from fmpy import read_model_description
 
+from controller.compiled import MODE_CODES, POLICY_CODES, supports
+from controller.fmus import MEASURED, NOMINAL_KEYS, REFERENCE
+from controller.laws import Continuous
+
+from ..fmus import build_all
 from ..scenario import Scenario
+from .folder import RunFolder
 from .master import Interrupted, Master
-from .recorder import CHUNK, MetricSums, TraceWriter
+from .recorder import MetricSums, TraceError, TraceWriter
+from .run import make_controller
+from .signals import StopSignals, hold_for_test
 from .slaves import DirectFMUSlave, SlaveError
 
 NS = {
@@ -85,12 +96,6 @@ class Component:
 def controller_parameters(scenario: Scenario) -> dict[str, float | int]:
     """The ``SlidingModeController`` FMU's parameters for the scenario's controller: read from the
     Python controller the native run builds, so that both compute with the same numbers."""
-    from controller.compiled import MODE_CODES, POLICY_CODES, supports
-    from controller.fmus import NOMINAL_KEYS
-    from controller.laws import Continuous
-
-    from .run import make_controller
-
     c = make_controller(scenario)
     if not hasattr(c, "policy") or not supports(c):
         raise SSPError(f"{scenario.name}: controller: only the built-in sliding-mode laws have an FMU")
@@ -116,8 +121,6 @@ def scenario_components(scenario: Scenario, fmus: dict[str, Path]) -> tuple[list
     if scenario.reference.kind != "paper":
         raise SSPError(f"{scenario.name}: reference.kind: the SSP export has the paper's reference only "
                        f"(PaperReference.fmu), not {scenario.reference.kind!r}")
-    from controller.fmus import MEASURED, REFERENCE
-
     load = scenario.load
     reference: dict[str, float | int] = {}
     if load.kind == "sine":
@@ -140,8 +143,6 @@ def scenario_components(scenario: Scenario, fmus: dict[str, Path]) -> tuple[list
 
 
 def _variables(fmu: Path) -> dict[str, Any]:
-    from fmpy import read_model_description
-
     return {v.name: v for v in read_model_description(str(fmu)).modelVariables}
 
 
@@ -256,8 +257,6 @@ def export_ssp(scenario: Scenario, out: str | Path, fmus: dict[str, Path] | None
     ``integer_enumerations``: the FMUs in the archive declare their Enumeration parameters as
     Integers (:func:`enumerations_as_integers`), so that libcosim applies their bindings.
     """
-    from cosim.fmus import build_all
-
     out = Path(out)
     fmus = fmus or build_all()
     components, connections = scenario_components(scenario, fmus)
@@ -370,19 +369,6 @@ def read_ssd(ssd: Path, root: Path) -> System:
     return System(doc.get("name", ssd.parent.name), components, connections, duration, step, order)
 
 
-class _Rows:
-    """Keeps every recorded row (bus at ``t_k``, then the inputs given) for the trace and metrics."""
-
-    def __init__(self) -> None:
-        self.blocks: list[np.ndarray] = []
-
-    def observe_rows(self, rows: np.ndarray, n_bus: int) -> None:
-        self.blocks.append(rows.copy())
-
-    def all(self, width: int) -> np.ndarray:
-        return np.concatenate(self.blocks) if self.blocks else np.zeros((0, width))
-
-
 @dataclass
 class SSPResult:
     """What :func:`run_ssp` produced; ``status`` is ``ok``, ``failed`` or ``interrupted``."""
@@ -391,35 +377,105 @@ class SSPResult:
     metrics: dict[str, Any]
     status: str
     error: str | None = None
+    signal: int | None = None  #: the signal that interrupted the run, if one did
 
     @property
     def ok(self) -> bool:
         return self.status == "ok"
 
 
-def _paper_metrics(signals: list[str], applied: list[str], bus: np.ndarray, inputs: np.ndarray,
-                   final: np.ndarray, order: str, h: float) -> dict[str, Any]:
-    """docs/model.md §5's metrics, when the system has the signals: the command as the bench applied it
-    (``bench.u``), ``e = bench.y - reference.y_ref`` at ``t_k``, the controller's ``alpha`` of step k."""
-    needed = ("controller.u", "bench.y", "reference.y_ref")
-    if any(n not in signals for n in needed) or "bench.u" not in applied:
-        return {}
-    u = np.ascontiguousarray(inputs[:, applied.index("bench.u")])
-    e = np.ascontiguousarray(bus[:, signals.index("bench.y")] - bus[:, signals.index("reference.y_ref")])
-    alpha = np.full(u.shape, np.nan)
-    if "controller.alpha" in signals:
-        a = np.vstack([bus, final[None, :]])[:, signals.index("controller.alpha")]
-        # Gauss-Seidel: the bus at t_k holds the previous step's output (see the module doc)
-        alpha = np.ascontiguousarray(a[1:] if order == "gauss-seidel" else a[:-1])
-    sums = MetricSums()
-    for k0 in range(0, u.size, CHUNK):  # the native recorder's chunks: the same sums
-        sums.add(u[k0:k0 + CHUNK], e[k0:k0 + CHUNK], alpha[k0:k0 + CHUNK])
-    return sums.metrics(h)
+class SSPRecorder:
+    """Observer of an SSP run: its trace streamed to a file (and kept in memory if asked), one row
+    per communication point ``t_0 .. t_N`` of every signal as it is on the bus at that time, and
+    docs/model.md §5's metrics folded chunk by chunk, when the system has the signals: the command
+    as the bench applied it (``bench.u``), ``e = bench.y - reference.y_ref`` at ``t_k``, the
+    controller's ``alpha`` of step k (under Gauss-Seidel the bus at ``t_k`` holds the previous
+    step's outputs, so step k's ``alpha`` is the next row's: each chunk waits for the next one's
+    first row). Memory is flat in the run length unless the trace is kept."""
+
+    def __init__(self, signals: list[str], applied: list[str], order: str, step: float, nanosecond_grid: bool,
+                 path: Path | None = None, keep: bool = True) -> None:
+        self.signals, self.order, self.step = signals, order, step
+        self.h_ns = round(step * 1e9) if nanosecond_grid else None
+        self.keep = keep
+        needed = ("controller.u", "bench.y", "reference.y_ref")
+        self.paper = all(n in signals for n in needed) and "bench.u" in applied
+        if self.paper:
+            self._u = applied.index("bench.u")
+            self._y, self._y_ref = signals.index("bench.y"), signals.index("reference.y_ref")
+            self._alpha = signals.index("controller.alpha") if "controller.alpha" in signals else None
+        self.sums = MetricSums()
+        self.rows = 0  # rows observed (the steps done)
+        self._pending: tuple[np.ndarray, np.ndarray, np.ndarray | None] | None = None  # u, e, alpha of a chunk
+        self._chunks: list[np.ndarray] = []
+        self.writer = TraceWriter(path, ("time", *signals), name="trace.csv") if path is not None else None
+
+    def _time(self, k0: int, n: int) -> np.ndarray:
+        k = np.arange(k0, k0 + n)
+        return k * self.h_ns / 1e9 if self.h_ns is not None else k * self.step
+
+    def _append(self, bus: np.ndarray) -> None:
+        """Rows of the trace: the bus at each point, its time first."""
+        n = bus.shape[0]
+        if self.keep:
+            self._chunks.append(bus.copy())
+        if self.writer is not None and n:
+            self.writer.append([self._time(self.rows, n), *(np.ascontiguousarray(bus[:, j])
+                                                            for j in range(bus.shape[1]))])
+
+    def observe_rows(self, rows: np.ndarray, n_bus: int) -> None:
+        bus, inputs = rows[:, :n_bus], rows[:, n_bus:]
+        if not rows.shape[0]:
+            return
+        self._append(bus)
+        self.rows += rows.shape[0]
+        if not self.paper:
+            return
+        alpha = None if self._alpha is None else np.ascontiguousarray(bus[:, self._alpha])
+        self._fold_pending(alpha[0] if alpha is not None else np.nan)
+        u = np.ascontiguousarray(inputs[:, self._u])
+        e = np.ascontiguousarray(bus[:, self._y] - bus[:, self._y_ref])
+        self._pending = (u, e, alpha)
+
+    def _fold_pending(self, next_alpha: float) -> None:
+        """Fold the chunk that waited for the ``alpha`` of the row after it."""
+        if self._pending is None:
+            return
+        u, e, alpha = self._pending
+        if alpha is None:
+            alpha = np.full(u.shape, np.nan)
+        elif self.order == "gauss-seidel":
+            alpha = np.ascontiguousarray(np.append(alpha[1:], next_alpha))
+        with np.errstate(over="ignore", invalid="ignore"):
+            self.sums.add(u, e, alpha)
+        self._pending = None
+
+    def close(self, final_bus: list[float] | None) -> None:
+        """The last row (the bus at ``t_N``, when the run completed) and the trace file closed;
+        raises :class:`~cosim.execution.recorder.TraceError` if writing it failed."""
+        final = np.asarray(final_bus if final_bus is not None else [np.nan] * len(self.signals), dtype=float)
+        if self.paper:
+            self._fold_pending(final[self._alpha] if self._alpha is not None else np.nan)
+        try:
+            if final_bus is not None:
+                self._append(final[None, :])
+        finally:
+            if self.writer is not None:
+                writer, self.writer = self.writer, None
+                writer.close()
+
+    def metrics(self) -> dict[str, Any]:
+        return self.sums.metrics(self.step) if self.paper else {}
+
+    def trace(self) -> dict[str, np.ndarray]:
+        table = np.concatenate(self._chunks) if self._chunks else np.zeros((0, len(self.signals)))
+        return {"time": self._time(0, table.shape[0]), **{s: table[:, j] for j, s in enumerate(self.signals)}}
 
 
 def run_ssp(path: str | Path, out_dir: str | Path | None = None, *, duration: float | None = None,
             step: float | None = None, order: str | None = None, timing: bool = False,
-            exchange_in_initialization: bool = False, nanosecond_grid: bool = False) -> SSPResult:
+            exchange_in_initialization: bool = False, nanosecond_grid: bool = False,
+            keep_trace: bool = True) -> SSPResult:
     """Run the SSP archive (or the folder holding ``SystemStructure.ssd``) ``path``.
 
     ``duration``, ``step`` and ``order`` default to the file's default experiment and master
@@ -428,41 +484,52 @@ def run_ssp(path: str | Path, out_dir: str | Path | None = None, *, duration: fl
     :attr:`~cosim.execution.master.Master.exchange_in_initialization`); by default they are
     first set after ``fmi2ExitInitializationMode``, as in the native run. ``nanosecond_grid``:
     communication points and step sizes from whole nanoseconds, as libcosim computes them (see
-    :attr:`~cosim.execution.master.Master.nanosecond_grid`). Writes ``trace.csv``
-    and ``metrics.json`` into ``out_dir`` when given. Raises :class:`SSPError` for a file it
-    cannot run.
+    :attr:`~cosim.execution.master.Master.nanosecond_grid`).
+
+    With ``out_dir``, the run's folder is a :class:`~cosim.execution.folder.RunFolder`, as a
+    scenario run's: locked (another run into it: :class:`~cosim.execution.folder.OutputError`),
+    ``trace.csv`` streamed to it as the run goes (``keep_trace=False``: not kept in memory as
+    well) and ``metrics.json`` written however the run ends (a signal: ``interrupted``, with the
+    steps done; a full disk: ``failed``). Raises :class:`SSPError` for a file it cannot run.
     """
     path = Path(path)
-    work = Path(tempfile.mkdtemp(prefix="cosim-ssp-"))
-    try:
-        if path.is_dir():
-            root = path
-        else:
-            try:
-                with zipfile.ZipFile(path) as zf:
-                    unpacked = sum(info.file_size for info in zf.infolist())
-                    if unpacked > MAX_UNPACKED_BYTES:
-                        raise SSPError(f"{path}: unpacks to {unpacked / 1e9:.3g} GB, more than the "
-                                       f"{MAX_UNPACKED_BYTES / 1e9:.3g} GB an SSP archive may hold")
-                    zf.extractall(work)
-            except (zipfile.BadZipFile, OSError) as exc:
-                raise SSPError(f"{path}: not an SSP archive: {exc}") from None
-            root = work
-        ssd = root / "SystemStructure.ssd"
-        if not ssd.is_file():
-            raise SSPError(f"{path}: no SystemStructure.ssd")
+    with StopSignals() as stop, contextlib.ExitStack() as stack:
+        work = Path(tempfile.mkdtemp(prefix="cosim-ssp-"))
+        stack.callback(shutil.rmtree, work, ignore_errors=True)
+        system = _read(path, work)
+        master, n_steps = _system_master(system, path, duration, step, order, timing, exchange_in_initialization,
+                                         nanosecond_grid)
+        folder = stack.enter_context(RunFolder(out_dir)) if out_dir is not None else None
+        return _run_system(system, master, n_steps, folder, stop, keep_trace)
+
+
+def _read(path: Path, work: Path) -> System:
+    """The system of the archive ``path``, unpacked into ``work`` (or of the folder ``path``)."""
+    if path.is_dir():
+        root = path
+    else:
         try:
-            system = read_ssd(ssd, root)
-        except SSPError as exc:  # read_ssd names the file inside; say which archive
-            raise SSPError(f"{path}: {exc}") from None
-        return _run_system(system, path, out_dir, duration, step, order, timing, exchange_in_initialization,
-                           nanosecond_grid)
-    finally:
-        shutil.rmtree(work, ignore_errors=True)
+            with zipfile.ZipFile(path) as zf:
+                unpacked = sum(info.file_size for info in zf.infolist())
+                if unpacked > MAX_UNPACKED_BYTES:
+                    raise SSPError(f"{path}: unpacks to {unpacked / 1e9:.3g} GB, more than the "
+                                   f"{MAX_UNPACKED_BYTES / 1e9:.3g} GB an SSP archive may hold")
+                zf.extractall(work)
+        except (zipfile.BadZipFile, OSError) as exc:
+            raise SSPError(f"{path}: not an SSP archive: {exc}") from None
+        root = work
+    ssd = root / "SystemStructure.ssd"
+    if not ssd.is_file():
+        raise SSPError(f"{path}: no SystemStructure.ssd")
+    try:
+        return read_ssd(ssd, root)
+    except SSPError as exc:  # read_ssd names the file inside; say which archive
+        raise SSPError(f"{path}: {exc}") from None
 
 
-def _run_system(system: System, path: Path, out_dir, duration, step, order, timing,
-                exchange_in_initialization, nanosecond_grid) -> SSPResult:
+def _system_master(system: System, path: Path, duration, step, order, timing, exchange_in_initialization,
+                   nanosecond_grid) -> tuple[Master, int]:
+    """The system's components as slaves of the project's master, wired; and its steps."""
     duration = duration if duration is not None else system.duration
     step = step if step is not None else system.step
     order = order or system.order
@@ -507,44 +574,71 @@ def _run_system(system: System, path: Path, out_dir, duration, step, order, timi
         master.add_slave(slave)
     for a, o, b, i in system.connections:
         master.connect(f"{a}.{o}", f"{b}.{i}")
-    applied = [f"{s.name}.{i}" for s in slaves for i in s.inputs]
-    rows = _Rows()
-    status, error = "ok", None
+    return master, n_steps
+
+
+def _run_system(system: System, master: Master, n_steps: int, folder: RunFolder | None, stop: StopSignals,
+                keep_trace: bool) -> SSPResult:
+    """The run, its trace streamed and its metrics written, however it ends."""
+    names = [c.name for c in system.components]
+    applied = [f"{s.name}.{i}" for s in master.slaves for i in s.inputs]
+    running = {"status": "running", "system": system.name, "pid": os.getpid(), "steps_planned": n_steps}
     try:
-        master.run(n_steps, {c.name: c.parameters for c in system.components}, observers=[rows])
+        part = None
+        if folder is not None:
+            folder.start({}, running)
+            part = folder.temporary("trace.csv")
+        recorder = SSPRecorder(list(master.signals), applied, master.order, master.step, master.nanosecond_grid,
+                               part, keep_trace)
+    except OSError as exc:
+        raise folder.error(exc) from None
+    status, error, stage = "ok", None, "stepping"
+    hold_for_test("setup", stop)
+    try:
+        master.run(n_steps, {c.name: c.parameters for c in system.components}, observers=[recorder], stop=stop)
     except Interrupted as exc:
         status, error = "interrupted", str(exc)
+    except TraceError:
+        pass  # said below, when the recorder closes
     except SlaveError as exc:
         status, error = "failed", str(exc)
-    n_bus = len(master.signals)
-    table = rows.all(n_bus + len(applied))
-    bus, inputs = table[:, :n_bus], table[:, n_bus:]
-    final = np.asarray(master.final_bus, dtype=float) if status == "ok" else np.full(n_bus, np.nan)
-    full = np.vstack([bus, final[None, :]]) if status == "ok" else bus
-    k = np.arange(full.shape[0])
-    time = k * round(step * 1e9) / 1e9 if nanosecond_grid else k * step
-    trace = {"time": time, **{s: full[:, j] for j, s in enumerate(master.signals)}}
+    except Exception as exc:  # a bug: keep what was computed, say why
+        status, error = "failed", f"{type(exc).__name__}: {exc}"
+    hold_for_test("trace", stop)
+    steps = recorder.rows
+    trace_failed = False
+    try:
+        recorder.close(master.final_bus if status == "ok" else None)
+    except TraceError as exc:  # a full disk: the file keeps its whole rows, no metrics over them
+        trace_failed = True
+        status, stage = "failed", "writing the trace"
+        error = f"{error}; {exc}" if error else str(exc)
+        steps = min(steps, exc.rows)  # the rows in the file
+    if stop.signal is not None and status == "ok":  # it came after the last step
+        status, stage = "interrupted", "writing the trace"
+        error = (f"interrupted by {stop.name} after the last step, while the trace was written; "
+                 f"all {steps} steps are in it")
     metrics: dict[str, Any] = {
-        **_paper_metrics(master.signals, applied, bus, inputs, final, order, step),
-        "status": status, "error": error, "steps": bus.shape[0], "steps_planned": n_steps, "order": order,
-        "step": step, "system": system.name, "components": names,
-        "exchange_in_initialization": exchange_in_initialization, "nanosecond_grid": nanosecond_grid,
+        **({} if trace_failed else recorder.metrics()),
+        "status": status, "error": error, "steps": steps, "steps_planned": n_steps, "order": master.order,
+        "step": master.step, "system": system.name, "components": names,
+        "exchange_in_initialization": master.exchange_in_initialization, "nanosecond_grid": master.nanosecond_grid,
     }
-    if timing:
+    if status != "ok":
+        metrics["stopped_while"] = stage
+    if master.timing:
         metrics["timings_s"] = dict(master.timings)
     metrics = {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in metrics.items()}
-    if out_dir is not None:
-        out = Path(out_dir)
-        out.mkdir(parents=True, exist_ok=True)
-        part = out / f".trace.csv.{os.getpid()}.part"
-        writer = TraceWriter(part, tuple(trace))
-        writer.append([np.ascontiguousarray(v) for v in trace.values()])
-        writer.close()
-        os.replace(part, out / "trace.csv")
-        from .files import atomic_write
-
-        atomic_write(out / "metrics.json", json.dumps(metrics, indent=2, allow_nan=False) + "\n")
-    return SSPResult(trace, metrics, status, error)
+    trace = recorder.trace()
+    if folder is not None:
+        if part is not None:
+            folder.keep(part, "trace.csv")
+        reason = folder.finish(metrics)
+        if reason is not None:
+            if status == "ok":
+                status = metrics["status"] = "failed"
+            error = metrics["error"] = f"{error}; {reason}" if error else reason
+    return SSPResult(trace, metrics, status, error, signal=stop.signal)
 
 
 __all__ = ["SSPError", "enumerations_as_integers", "export_ssp", "read_ssd", "run_ssp"]

@@ -54,7 +54,8 @@ from fmu_plant import physics as ph
 
 from .. import scenario as sc
 from ..execution.files import atomic_write, replacing
-from ..execution.run import OutputError, check_output_folder
+from ..execution.folder import RunFolder
+from ..execution.run import OutputError
 from ..execution.slaves import DirectFMUSlave
 from ..fmus import build_all
 from ..reports import calibration_figures, table
@@ -589,30 +590,30 @@ def run_calibration(
         problem = trace_problem(cal, columns, str(path.parent / cal.trace), built)
     else:
         problem = metrics_problem(cal, path, built)
-    check_output_folder(out)  # before any evaluation: a file there, a read-only disk (OutputError)
-    space = _Space(cal)
-    bar = Progress(cal.optimizer.evaluations, sys.stderr.isatty() if progress is None else progress,
-                    f"{cal.name} ({cal.optimizer.method})")
-    wall0 = time.perf_counter()
-    try:
-        if in_process:
-            result = _search(cal, problem, out, space, _submit_in_process(problem), bar, wall0, 1)
-        else:
-            try:
-                with open_pool(scheduler, workers, timeout, built) as pool:
-                    if pool.unable is not None:
-                        raise CalibrationError(pool.unable)
-                    result = _search(cal, problem, out, space, _submit_pool(pool, problem), bar, wall0,
-                                     pool.workers)
-            except ClusterError as exc:
-                raise CalibrationError(str(exc)) from None
-    finally:
-        bar.close()
-    try:
-        result.files = write_outputs(result, problem, out)
-    except OSError as exc:  # a full disk: the evaluations are saved, a rerun writes these from them
-        raise OutputError(f"{out}: cannot write the results: {exc.strerror or exc}") from None
-    return result
+    with RunFolder(out, results=()):  # before any evaluation: checked (OutputError), one calibration a folder
+        space = _Space(cal)
+        bar = Progress(cal.optimizer.evaluations, sys.stderr.isatty() if progress is None else progress,
+                        f"{cal.name} ({cal.optimizer.method})")
+        wall0 = time.perf_counter()
+        try:
+            if in_process:
+                result = _search(cal, problem, out, space, _submit_in_process(problem), bar, wall0, 1)
+            else:
+                try:
+                    with open_pool(scheduler, workers, timeout, built) as pool:
+                        if pool.unable is not None:
+                            raise CalibrationError(pool.unable)
+                        result = _search(cal, problem, out, space, _submit_pool(pool, problem), bar, wall0,
+                                         pool.workers)
+                except ClusterError as exc:
+                    raise CalibrationError(str(exc)) from None
+        finally:
+            bar.close()
+        try:
+            result.files = write_outputs(result, problem, out)
+        except OSError as exc:  # a full disk: the evaluations are saved, a rerun writes these from them
+            raise OutputError(f"{out}: cannot write the results: {exc.strerror or exc}") from None
+        return result
 
 
 def _search(cal: Calibration, problem: dict[str, Any], out: Path, space: _Space,

@@ -69,6 +69,7 @@ from ..execution.kernel import library
 from ..execution.run import default_slaves, folder_files, run_scenario
 from ..execution.slaves import DirectFMUSlave
 from ..fmus import build_all
+from ..reports.run_figures import RUN_FIGURES
 from . import prefork
 
 FMU_IDS = ("ElectropneumaticBench", "LoadForcePID")
@@ -198,7 +199,7 @@ def _run_one(data: dict[str, Any], want: set[str], folder: Path | None) -> dict[
         if "files" in want and (scenario.output.trace or scenario.output.plots):
             run, result["files"] = _run_in_folder(scenario, slaves, keep_trace="trace" in want)
         else:  # a sweep's usual run: its two small files made in memory, no folder to write and read back
-            run = run_scenario(scenario, None, slaves=slaves, keep_trace="trace" in want)
+            run = run_scenario(scenario, None, slaves=slaves, keep_trace="trace" in want, figures=RUN_FIGURES)
             if "files" in want:
                 result["files"] = folder_files(run)
         result["metrics"] = run.metrics
@@ -220,7 +221,7 @@ def _run_in_folder(scenario, slaves: tuple, keep_trace: bool) -> tuple[Any, dict
     """A run with a trace file or figures, into a temporary folder; the run and its files as bytes."""
     with tempfile.TemporaryDirectory(prefix="cosim-run-") as tmp:
         # the figures are drawn from data reduced as the run streams, never from the trace
-        run = run_scenario(scenario, tmp, slaves=slaves, keep_trace=keep_trace)
+        run = run_scenario(scenario, tmp, slaves=slaves, keep_trace=keep_trace, figures=RUN_FIGURES)
         # hidden files are the run's own (its folder lock, its disk reserve), not results
         files = {p.name: p.read_bytes() for p in sorted(Path(tmp).iterdir())
                  if p.is_file() and not p.name.startswith(".")}

@@ -23,6 +23,7 @@ import numpy as np
 from .. import scenario as sc
 from ..execution.recorder import TRACE_COLUMNS
 from ..execution.run import run_scenario
+from ..reports.run_figures import RUN_FIGURES
 
 GOLDEN_DIR = Path(__file__).resolve().parents[2] / "tests" / "golden"
 GOLDEN_EVERY = 100
@@ -139,7 +140,7 @@ def regenerate(out: Path = GOLDEN_DIR) -> list[Path]:
         folder = out / s.name
         tmp = out / f".{s.name}.new"
         shutil.rmtree(tmp, ignore_errors=True)
-        result = run_scenario(s, tmp)
+        result = run_scenario(s, tmp, figures=RUN_FIGURES)
         if not result.ok:
             raise SystemExit(f"cosim.studies.golden: {s.name} failed: {result.error}")
         keep = {k: result.metrics[k] for k in ("energy", "mean_abs_error", "max_abs_error", "std_u",

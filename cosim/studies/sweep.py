@@ -42,7 +42,8 @@ import yaml
 
 from .. import scenario as sc
 from ..execution.files import atomic_write
-from ..execution.run import TRACE_FILES, OutputError, check_output_folder, make_controller
+from ..execution.folder import RunFolder
+from ..execution.run import TRACE_FILES, OutputError, make_controller
 from ..fmus import build_all
 from ..reports import drawing
 from ..reports.plots import import_matplotlib_meanwhile
@@ -317,61 +318,61 @@ def run_sweep(
     """
     sweep, runs = plan(path)
     out = Path(out_dir) if out_dir is not None else Path("results") / "sweeps" / sweep.name
-    check_output_folder(out)  # before any run: a file there, a read-only disk (OutputError)
-    workers = 1 if in_process else (workers or os.cpu_count() or 1)
-    results: dict[str, dict[str, Any]] = {}
-    tasks: list[tuple[Run, Path]] = []
-    seen: set[str] = set()
-    for run in runs:
-        if run.hash in seen:
-            continue  # two points that resolve to the same scenario run once
-        seen.add(run.hash)
-        folder = out / "runs" / run.hash
-        earlier = previous_metrics(folder)
-        if _reusable(earlier, retry_failed):
-            results[run.hash] = earlier
-        else:
-            tasks.append((run, folder))
-    if tasks and not drawing.running():  # the plots follow: matplotlib's import overlaps the runs
-        import_matplotlib_meanwhile()
-    skipped = len(results)
-    fmus = build_all(fmu_dir) if fmu_dir is not None else build_all()
-    fmu_folder = str(Path(fmus["ElectropneumaticBench"]).resolve().parent)
-    bar = Progress(len(tasks), sys.stderr.isatty() if progress is None else progress, sweep.name)
-    folders = {run.hash: folder for run, folder in tasks}
-
-    def done(run: Run, result: dict[str, Any]) -> None:
-        metrics = write_run(folders[run.hash], run, result)
-        results[run.hash] = metrics
-        bar.update(metrics.get("status", "failed"))
-
-    unable = None
-    wall0 = time.perf_counter()
-    try:
-        if in_process:
-            _in_process(tasks, fmu_folder, done)
-        elif tasks:
-            workers, unable = _on_dask(tasks, fmu_folder, done, scheduler, workers, timeout)
-    finally:
-        bar.close()
-        result = SweepResult(sweep, table_rows(sweep, runs, results), out, len(results) - skipped, skipped,
-                             time.perf_counter() - wall0, workers, unable=unable)
-        try:
-            out.mkdir(parents=True, exist_ok=True)
-            table_before = previous_text(out / "sweep.csv")
-            result.files.append(write_table(result, out / "sweep.csv"))
-            figures = [out / "pareto.png", out / "spread.png"]
-            unchanged = result.ran == 0 and table_before == previous_text(out / "sweep.csv")
-            if unchanged and all(f.is_file() for f in figures):
-                result.files += figures  # nothing new to draw (drawing them takes seconds)
+    with RunFolder(out, results=()):  # before any run: checked (OutputError), and locked: one sweep per folder
+        workers = 1 if in_process else (workers or os.cpu_count() or 1)
+        results: dict[str, dict[str, Any]] = {}
+        tasks: list[tuple[Run, Path]] = []
+        seen: set[str] = set()
+        for run in runs:
+            if run.hash in seen:
+                continue  # two points that resolve to the same scenario run once
+            seen.add(run.hash)
+            folder = out / "runs" / run.hash
+            earlier = previous_metrics(folder)
+            if _reusable(earlier, retry_failed):
+                results[run.hash] = earlier
             else:
-                try:
-                    result.files += write_plots(result, out)  # while the pool closes (its workers stopping)
-                except (drawing.FigureError, OSError) as exc:  # the table and the runs are written
-                    raise OutputError(f"{out}: cannot draw the figures: {exc}") from exc
+                tasks.append((run, folder))
+        if tasks and not drawing.running():  # the plots follow: matplotlib's import overlaps the runs
+            import_matplotlib_meanwhile()
+        skipped = len(results)
+        fmus = build_all(fmu_dir) if fmu_dir is not None else build_all()
+        fmu_folder = str(Path(fmus["ElectropneumaticBench"]).resolve().parent)
+        bar = Progress(len(tasks), sys.stderr.isatty() if progress is None else progress, sweep.name)
+        folders = {run.hash: folder for run, folder in tasks}
+
+        def done(run: Run, result: dict[str, Any]) -> None:
+            metrics = write_run(folders[run.hash], run, result)
+            results[run.hash] = metrics
+            bar.update(metrics.get("status", "failed"))
+
+        unable = None
+        wall0 = time.perf_counter()
+        try:
+            if in_process:
+                _in_process(tasks, fmu_folder, done)
+            elif tasks:
+                workers, unable = _on_dask(tasks, fmu_folder, done, scheduler, workers, timeout)
         finally:
-            wait_closed()
-    return result
+            bar.close()
+            result = SweepResult(sweep, table_rows(sweep, runs, results), out, len(results) - skipped, skipped,
+                                 time.perf_counter() - wall0, workers, unable=unable)
+            try:
+                out.mkdir(parents=True, exist_ok=True)
+                table_before = previous_text(out / "sweep.csv")
+                result.files.append(write_table(result, out / "sweep.csv"))
+                figures = [out / "pareto.png", out / "spread.png"]
+                unchanged = result.ran == 0 and table_before == previous_text(out / "sweep.csv")
+                if unchanged and all(f.is_file() for f in figures):
+                    result.files += figures  # nothing new to draw (drawing them takes seconds)
+                else:
+                    try:
+                        result.files += write_plots(result, out)  # while the pool closes (its workers stopping)
+                    except (drawing.FigureError, OSError) as exc:  # the table and the runs are written
+                        raise OutputError(f"{out}: cannot draw the figures: {exc}") from exc
+            finally:
+                wait_closed()
+        return result
 
 
 # ------------------------------------------------------------------------------------------

@@ -16,6 +16,7 @@ import yaml
 
 from cosim import cli
 from cosim import scenario as sc
+from cosim.execution.folder import RunFolder
 from cosim.studies import calibrate as cb
 from cosim.studies.calibrate_schema import CalibrationError, load_calibration
 
@@ -372,6 +373,16 @@ def test_relations_and_choices_in_a_search_that_resumes(tmp_path):
     assert "delay_samples: " in (out / "calibrated.yaml").read_text()
     again = cb.run_calibration(path, out, in_process=True, progress=False)
     assert again.run_now == 0 and again.parameters == report["parameters"]
+
+
+def test_a_second_calibration_into_a_folder_in_use_is_refused_in_one_line(tmp_path, capsys):
+    path = write_metrics_calibration(tmp_path)
+    out = tmp_path / "out"
+    with RunFolder(out):  # another calibration (or run) holds the folder
+        assert cli.main(["calibrate", str(path), "--out", str(out), "--in-process"]) == cli.EXIT_RUN_FAILED
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "another run is writing into this folder" in err[0], err
+    assert not (out / "evaluations").exists() and not (out / "calibration.json").exists()  # nothing ran
 
 
 def lugre_calibration(folder: Path) -> Path:

@@ -105,10 +105,11 @@ def test_a_run_cut_short_leaves_its_last_columns_out_and_a_nan_shows_as_a_gap(ch
 def run_with_figures(tmp_path, **output):
     """A short run on the mock bench into ``tmp_path``, figures on, the trace not kept in memory."""
     from cosim.execution.run import run_scenario
+    from cosim.reports.run_figures import RUN_FIGURES
 
     scen = small_scenario(output={"plots": True, "every": 1, **output})
     result = run_scenario(scen, tmp_path, slaves=(mock_bench(), None), controller=PDController(scen.step),
-                          keep_trace=False)
+                          keep_trace=False, figures=RUN_FIGURES)
     return scen, result
 
 

@@ -3,7 +3,7 @@ output folders that cannot be written, the FMUs' warnings and errors, a divergin
 the trace's two formats.
 
 Signals, the full disk and SIGKILL are sent to ``python -m cosim`` in a subprocess. A signal at a
-given moment uses the test hook ``COSIM_TEST_HOLD=<point>`` (cosim.execution.run._hold): the
+given moment uses the test hook ``COSIM_TEST_HOLD=<point>`` (cosim.execution.signals.hold_for_test): the
 process says ``cosim: test hold at <point>`` on stderr and waits there for the signal. The full
 disk and the read-only disk are small tmpfs mounted in a mount namespace of their own
 (``unshare -m``, as root), skipped with the reason where that is not allowed.
@@ -327,9 +327,9 @@ def cosim_lines_text(text: str) -> list[str]:
 
 
 def test_two_runs_in_one_process_into_one_folder_exclude_each_other(tmp_path):
-    from cosim.execution.run import _one_run
+    from cosim.execution.folder import RunFolder
 
-    with _one_run(tmp_path), pytest.raises(OutputError, match="one folder, one run"):
+    with RunFolder(tmp_path), pytest.raises(OutputError, match="one folder, one run"):
         # flock locks an open file: a second open of the lock file conflicts, in one process too
         run_scenario(sc.from_data({"name": "m", "duration": 0.01, "step": 1e-3}), tmp_path,
                      slaves=(mock_bench(), CountingPID()), controller=PDController(1e-3))

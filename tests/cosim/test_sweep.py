@@ -9,6 +9,7 @@ from pathlib import Path
 import pytest
 
 from cosim import cli
+from cosim.execution.folder import RunFolder
 from cosim.studies import sweep as sw
 from cosim.studies.cluster import run_batch
 from cosim.studies.sweep_schema import SweepError, check_path
@@ -115,6 +116,15 @@ def test_the_cli_refuses_a_bad_sweep_with_exit_2_and_one_line(tmp_path, capsys):
     assert cli.main(["sweep", str(path), "--in-process"]) == cli.EXIT_BAD_INPUT
     err = capsys.readouterr().err
     assert err.startswith(f"cosim: {path}:4: grid.bench.nope: ") and len(err.strip().splitlines()) == 1
+
+
+def test_a_second_sweep_into_a_folder_in_use_is_refused_in_one_line(tmp_path, capsys):
+    out = tmp_path / "out"
+    with RunFolder(out):  # another sweep (or run) holds the folder
+        assert cli.main(["sweep", str(grid_sweep(tmp_path)), "--out", str(out), "--in-process"]) == cli.EXIT_RUN_FAILED
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "another run is writing into this folder" in err[0], err
+    assert not (out / "runs").exists() and not (out / "sweep.csv").exists()  # nothing ran
 
 
 @pytest.mark.parametrize("flag, message", [

@@ -9,12 +9,15 @@ Checker finds nothing in the four FMUs.
 
 from __future__ import annotations
 
+import csv
 import json
 import math
 import os
 import shutil
+import signal
 import subprocess
 import sys
+import time
 import zipfile
 from pathlib import Path
 
@@ -315,6 +318,102 @@ def test_archives_that_cannot_run_or_be_written_are_one_line_naming_them(exporte
     with pytest.raises(SSPError, match=r"--out .*taken\.ssp: cannot write the archive"):
         export_ssp(scenario(), tmp_path / "taken.ssp", fmus)
     assert not list(tmp_path.glob(".*.part"))
+
+
+def _start_cosim(args: list[str], tmp_path: Path, hold: str | None = None) -> tuple[subprocess.Popen, Path]:
+    """``python -m cosim args`` in the background, stderr into a file (returned)."""
+    err = tmp_path / f"stderr-{len(list(tmp_path.glob('stderr-*')))}.txt"
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    env.pop("COSIM_TEST_HOLD", None)
+    if hold:
+        env["COSIM_TEST_HOLD"] = hold
+    with err.open("w") as f:
+        proc = subprocess.Popen([sys.executable, "-m", "cosim", *args], stdout=subprocess.DEVNULL, stderr=f,
+                                env=env, cwd=tmp_path)
+    return proc, err
+
+
+def _wait_until(condition, timeout: float = 120.0) -> None:
+    deadline = time.monotonic() + timeout
+    while not condition():
+        assert time.monotonic() < deadline, "timed out"
+        time.sleep(0.02)
+
+
+def _whole_rows(trace: Path) -> tuple[list[str], list[list[str]]]:
+    """The trace's header and rows, each row checked to be whole (every column a number)."""
+    with trace.open(newline="") as f:
+        header, *rows = list(csv.reader(f))
+    for row in rows:
+        assert len(row) == len(header), row
+        assert all(math.isfinite(float(x)) or x == "nan" for x in row)  # float() refuses a number cut short
+    return header, rows
+
+
+def test_a_second_ssp_run_into_a_folder_in_use_is_refused_in_one_line(exported, tmp_path):
+    out = tmp_path / "run"
+    first, err = _start_cosim(["run", str(exported), "--out", str(out)], tmp_path, hold="setup")
+    _wait_until(lambda: "test hold at setup" in err.read_text())
+    second = _cosim("run", str(exported), "--out", str(out), cwd=tmp_path)
+    assert second.returncode == 2, second.stderr
+    lines = second.stderr.splitlines()
+    assert len(lines) == 1 and "another run is writing into this folder" in lines[0], lines
+    assert "Traceback" not in second.stderr
+    first.send_signal(signal.SIGTERM)
+    assert first.wait(timeout=120) == 128 + signal.SIGTERM
+    metrics = json.loads((out / "metrics.json").read_text())  # the first run's, untouched by the second
+    assert metrics["status"] == "interrupted" and metrics["steps"] == 0
+    assert [p.name for p in out.iterdir() if p.name.startswith(".")] == []
+    again = _cosim("run", str(exported), "--out", str(out), cwd=tmp_path)  # the folder is free again
+    assert again.returncode == 0, again.stderr
+    assert json.loads((out / "metrics.json").read_text())["status"] == "ok"
+
+
+def test_sigterm_during_an_ssp_run_keeps_whole_rows_and_says_interrupted(exported, tmp_path):
+    out = tmp_path / "run"
+    proc, err = _start_cosim(["run", str(exported), "--out", str(out), "--duration", "60"], tmp_path)
+    _wait_until(lambda: any(p.stat().st_size > 200_000 for p in out.glob(".trace.csv.*.part")))
+    proc.send_signal(signal.SIGTERM)
+    assert proc.wait(timeout=120) == 128 + signal.SIGTERM
+    lines = err.read_text().splitlines()
+    assert len(lines) == 1 and "interrupted by SIGTERM" in lines[0], lines
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["status"] == "interrupted" and metrics["stopped_while"] == "stepping"
+    assert 0 < metrics["steps"] < metrics["steps_planned"] == 300_000
+    header, rows = _whole_rows(out / "trace.csv")
+    assert header[0] == "time" and len(rows) == metrics["steps"]  # no row past the last step done
+    assert metrics["files"] == ["trace.csv", "metrics.json"]
+    assert [p.name for p in out.iterdir() if p.name.startswith(".")] == []  # no .part, no lock
+
+
+def test_a_signal_after_the_last_step_keeps_the_finished_ssp_run(exported, tmp_path):
+    out = tmp_path / "run"
+    proc, err = _start_cosim(["run", str(exported), "--out", str(out)], tmp_path, hold="trace")
+    _wait_until(lambda: "test hold at trace" in err.read_text())
+    proc.send_signal(signal.SIGINT)
+    assert proc.wait(timeout=120) == 128 + signal.SIGINT
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["status"] == "interrupted" and metrics["stopped_while"] == "writing the trace"
+    assert metrics["steps"] == metrics["steps_planned"] == 2000 and "all 2000 steps are in it" in metrics["error"]
+    _, rows = _whole_rows(out / "trace.csv")
+    assert len(rows) == 2001  # t_0 .. t_N: the finished run's every point
+    assert math.isfinite(metrics["energy"]) and metrics["energy"] > 0
+    assert [p.name for p in out.iterdir() if p.name.startswith(".")] == []
+
+
+def test_an_ssp_run_streams_the_trace_it_keeps_in_memory(exported, tmp_path):
+    """The trace file holds the in-memory trace's every row, t_0 .. t_N, at full precision."""
+    kept = run_ssp(exported, tmp_path / "a")
+    streamed = run_ssp(exported, tmp_path / "b", keep_trace=False)
+    assert kept.ok and streamed.ok and streamed.trace["time"].size == 0
+    assert (tmp_path / "a" / "trace.csv").read_bytes() == (tmp_path / "b" / "trace.csv").read_bytes()
+    header, rows = _whole_rows(tmp_path / "a" / "trace.csv")
+    assert len(rows) == kept.metrics["steps"] + 1 == kept.trace["time"].size
+    data = np.array(rows, dtype=float)
+    for j, name in enumerate(header):
+        assert np.array_equal(data[:, j], kept.trace[name]), name
+    assert {k: v for k, v in kept.metrics.items() if k != "wall_s"} == json.loads(
+        (tmp_path / "b" / "metrics.json").read_text())
 
 
 # -- other tools -----------------------------------------------------------------------------

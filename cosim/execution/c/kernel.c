@@ -1,28 +1,29 @@
-/* One macro step of FMU slaves on a bus of doubles: the per-step part of cosim.execution.master, in C.
+/* The macro steps of FMU slaves on a bus of doubles: the C stepper of cosim.execution.kernel.
  *
- * The Python master computes the controller's command at t_k, writes it on the bus, then calls
- * cosim_macro_step(ctx, row) for step k = k0 + row, at t_k = t0 + k*h (the same IEEE operations
- * as the Python master's, so the same bits). With ctx->step_ns > 0 the communication points are
- * whole nanoseconds instead, as libcosim computes them: t_k = (start_ns + k*step_ns)/1e9 and the
- * step size t_{k+1} - t_k, which differs from step to step in its last bits. This function does exactly what Master._loop does for FMU
- * slaves, in the same order and with the same values, so its results are bit-identical:
+ * The step order is not written here: the Python master computes it once, as a list of
+ * operations (cosim/execution/algorithm.py, step_plan), and this kernel carries them out in the
+ * order given, as the Python reference loop (cosim/execution/stepper.py) does, with the same IEEE
+ * operations and the same FMI calls with the same values, so its results are bit-identical:
  *
- *   Gauss-Seidel: row <- bus (the bus at t_k); for each slave in order: gather its inputs from
- *                 the bus, fmi2SetReal, fmi2DoStep(t, h), fmi2GetReal into the bus.
- *   Jacobi:       for each slave: gather, fmi2SetReal, fmi2GetReal (outputs at t_k with direct
- *                 feedthrough); row <- bus; every slave fmi2DoStep; every slave fmi2GetReal.
+ *   OP_CONTROL  the compiled controller (if bound, ctx->control): measurements from the bus, the
+ *               reference row of the chunk, its outputs onto the bus (contiguous from
+ *               ctx->control_first); without it, Python called the controller before the step
+ *   OP_SOURCES  each source copied from its values for the current chunk onto the bus
+ *   OP_RECORD   the bus copied into the step's row (the inputs given to each slave follow it)
+ *   OP_SET i    slave i's inputs gathered from the bus, recorded, fmi2SetReal
+ *   OP_STEP i   fmi2DoStep(t_k, h)
+ *   OP_GET i    fmi2GetReal into the bus
  *
- * Before that, each source (a signal given per sample, such as F_ref) is copied from its values
- * for the current chunk onto the bus. The recorded row is the bus at t_k followed by the inputs
- * given to each slave (flattened).
- * It returns 0, or the failing FMI status with ctx->failed_slave and ctx->failed_call set.
+ * Step k = k0 + row is at t_k = t0 + k*h (the Python master's operations, so the same bits). With
+ * ctx->step_ns > 0 the communication points are whole nanoseconds instead, as libcosim computes
+ * them: t_k = (start_ns + k*step_ns)/1e9 and the step size t_{k+1} - t_k, which differs from step
+ * to step in its last bits.
  *
- * cosim_run_chunk(ctx, n, &done) does steps 0 .. n-1 of the chunk in one call and,
- * when the controller is compiled (ctx->control set, see controller/native.py), calls it at each
- * step between the sources and the slaves, as the Python master calls Controller.step: it reads
- * the measurements from the bus and the reference row of the chunk, and writes its outputs on
- * the bus (contiguous from ctx->control_first). With ctx->timing set, the time spent in the
- * controller and in each slave's calls is summed into ctx->ns (for the benchmark's split).
+ * cosim_macro_step(ctx, row) does one step (the controller, if any, called by Python before it);
+ * cosim_run_chunk(ctx, n, &done) does steps 0 .. n-1 of the chunk in one call, the compiled
+ * controller included. Both return 0, or the failing FMI status with ctx->failed_slave and
+ * ctx->failed_call set. With ctx->timing set, the time spent in the controller and in each
+ * slave's calls is summed into ctx->ns (for the benchmark's split).
  */
 #define _POSIX_C_SOURCE 199309L
 #include <stddef.h>
@@ -46,7 +47,16 @@ typedef struct {
     size_t n_out;
     const unsigned int *out_vr;
     size_t out_first; /* the outputs sit contiguously on the bus from here */
+    size_t applied_first; /* its inputs sit in a recorded row from n_bus + applied_first */
 } cosim_slave;
+
+/* The operations of a step plan (cosim/execution/algorithm.py: CONTROL, SOURCES, ... in order). */
+enum cosim_op_code { OP_CONTROL, OP_SOURCES, OP_RECORD, OP_SET, OP_STEP, OP_GET };
+
+typedef struct {
+    int code;
+    int slave; /* for OP_SET, OP_STEP, OP_GET */
+} cosim_op;
 
 typedef struct {
     cosim_slave *slaves;
@@ -56,7 +66,6 @@ typedef struct {
     double t0;
     double h;
     size_t k0; /* the step of row 0 of the current chunk */
-    int jacobi;
     double *rows;   /* recorded rows, row_len doubles each */
     size_t row_len; /* n_bus + total number of inputs */
     size_t n_sources;
@@ -77,6 +86,9 @@ typedef struct {
     /* the nanosecond time grid, when step_ns > 0 */
     long long start_ns;
     long long step_ns;
+    /* the step plan */
+    const cosim_op *ops;
+    size_t n_ops;
 } cosim_context;
 
 enum { FMI2_WARNING = 1 };
@@ -151,32 +163,34 @@ static int macro_step(cosim_context *ctx, size_t row, int with_control) {
     double t = time_of(ctx, k);
     double h = ctx->step_ns > 0 ? time_of(ctx, k + 1) - t : ctx->h;
     double *record = ctx->rows + row * ctx->row_len;
-    double *applied = record + ctx->n_bus;
-    size_t i;
-    int status;
-    for (i = 0; i < ctx->n_sources; i++)
-        ctx->bus[ctx->source_index[i]] = ctx->source_values[i * ctx->chunk + row];
-    if (with_control && (status = control(ctx, row, t)) != 0) return status;
-    if (!ctx->jacobi) {
-        memcpy(record, ctx->bus, ctx->n_bus * sizeof(double));
-        for (i = 0; i < ctx->n_slaves; i++) {
-            if ((status = set_inputs(ctx, i, applied)) != 0) return status;
-            applied += ctx->slaves[i].n_in;
-            if ((status = step(ctx, i, t, h)) != 0) return status;
-            if ((status = get_outputs(ctx, i)) != 0) return status;
+    size_t j, i;
+    int status = 0;
+    for (j = 0; j < ctx->n_ops; j++) {
+        const cosim_op *op = &ctx->ops[j];
+        switch (op->code) {
+        case OP_CONTROL:
+            if (with_control) status = control(ctx, row, t);
+            break;
+        case OP_SOURCES:
+            for (i = 0; i < ctx->n_sources; i++)
+                ctx->bus[ctx->source_index[i]] = ctx->source_values[i * ctx->chunk + row];
+            break;
+        case OP_RECORD:
+            memcpy(record, ctx->bus, ctx->n_bus * sizeof(double));
+            break;
+        case OP_SET:
+            status = set_inputs(ctx, (size_t)op->slave,
+                                record + ctx->n_bus + ctx->slaves[op->slave].applied_first);
+            break;
+        case OP_STEP:
+            status = step(ctx, (size_t)op->slave, t, h);
+            break;
+        case OP_GET:
+            status = get_outputs(ctx, (size_t)op->slave);
+            break;
         }
-        return 0;
+        if (status != 0) return status;
     }
-    for (i = 0; i < ctx->n_slaves; i++) {
-        if ((status = set_inputs(ctx, i, applied)) != 0) return status;
-        applied += ctx->slaves[i].n_in;
-        if ((status = get_outputs(ctx, i)) != 0) return status;
-    }
-    memcpy(record, ctx->bus, ctx->n_bus * sizeof(double));
-    for (i = 0; i < ctx->n_slaves; i++)
-        if ((status = step(ctx, i, t, h)) != 0) return status;
-    for (i = 0; i < ctx->n_slaves; i++)
-        if ((status = get_outputs(ctx, i)) != 0) return status;
     return 0;
 }
 

@@ -15,12 +15,13 @@ def main() -> int:
     command imported (numpy, CasADi, pydantic, Dask: about 0.45 s of a ``cosim sweep`` on this
     project's machine, docs/performance.md). The exit still joins the threads, runs the ``atexit``
     handlers and frees what is not in a reference cycle; the command's files are all closed by then."""
+    # deferred: the drawing process and the fork server start before the command's modules load
     from .reports import drawing
     from .studies import prefork
 
     drawing.start(sys.argv[1:])
     prefork.start(sys.argv[1:])
-    from .cli import main as cli_main
+    from .cli import main as cli_main  # deferred: loaded after the forks above (CasADi, NumPy: about 0.6 s)
 
     try:
         return cli_main()

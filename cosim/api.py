@@ -30,6 +30,7 @@ from . import scenario as sc
 from .execution.run import RunResult, run_scenario
 from .reports import index_page
 from .reports import table as table_report
+from .reports.run_figures import RUN_FIGURES
 from .scenario import Scenario, ScenarioError
 
 if TYPE_CHECKING:  # pandas and matplotlib load when a trace or a figure is asked for
@@ -150,7 +151,7 @@ def run(scenario: str | Path | Scenario = "paper/switching", *, out: str | Path 
     Raises :class:`ScenarioError` for a bad scenario or override; a run that fails is a
     :class:`Result` whose ``status`` says so."""
     loaded = load(scenario, **overrides)
-    result = run_scenario(loaded, out, plots=plots, keep_trace=True)
+    result = run_scenario(loaded, out, plots=plots, keep_trace=True, figures=RUN_FIGURES)
     if out is not None and result.status != "interrupted":
         index_page.write(Path(out), result.metrics, loaded.controller.type)
     return Result(result)

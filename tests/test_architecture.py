@@ -98,3 +98,40 @@ def test_every_file_and_test_the_architecture_names_exists():
             missing.append(f"{prefix[0]}::{prefix[1]}_*")
     assert not missing, f"docs/architecture.md names what does not exist: {missing}"
     assert len(PATH_RE.findall(text)) > 30  # the pattern still reads the document's names
+
+
+def deferred_imports_without_a_reason(root: Path = ROOT) -> list[str]:
+    """Imports of the project's own modules that are not at a module's top (nor under ``if
+    TYPE_CHECKING:``) and say nowhere on their line or the two before it that they are deferred, and why."""
+    import ast
+
+    bad = []
+    for package in PACKAGES:
+        for path in sorted((root / package).rglob("*.py")):
+            source = path.read_text(encoding="utf-8")
+            lines = source.splitlines()
+            tree = ast.parse(source)
+            type_only = {id(n) for node in tree.body
+                         if isinstance(node, ast.If) and "TYPE_CHECKING" in ast.unparse(node.test)
+                         for n in ast.walk(node)}
+            top = {id(node) for node in tree.body}
+            for node in ast.walk(tree):
+                if not isinstance(node, ast.Import | ast.ImportFrom) or id(node) in top or id(node) in type_only:
+                    continue
+                module = "." if isinstance(node, ast.ImportFrom) and node.level else (
+                    node.module if isinstance(node, ast.ImportFrom) else node.names[0].name) or ""
+                if not module.startswith((*PACKAGES, ".")):
+                    continue
+                context = " ".join(lines[max(0, node.lineno - 3):node.lineno]).lower()
+                if "deferred" not in context:
+                    bad.append(f"{path.relative_to(root)}:{node.lineno}: {lines[node.lineno - 1].strip()}")
+    return bad
+
+
+def test_every_deferred_import_of_the_project_says_why(tmp_path):
+    assert deferred_imports_without_a_reason() == []
+    (tmp_path / "cosim").mkdir()  # the check finds one that does not
+    (tmp_path / "cosim" / "m.py").write_text("def f():\n    from . import x\n    return x\n")
+    for package in PACKAGES[:2]:
+        (tmp_path / package).mkdir()
+    assert deferred_imports_without_a_reason(tmp_path) == ["cosim/m.py:2: from . import x"]

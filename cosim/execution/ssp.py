@@ -303,6 +303,7 @@ class System:
     duration: float | None
     step: float | None
     order: str
+    start_time: float = 0.0
 
 
 def read_ssd(ssd: Path, root: Path) -> System:
@@ -344,6 +345,8 @@ def read_ssd(ssd: Path, root: Path) -> System:
                 except ValueError:
                     raise SSPError(f"{where}: component {name!r}: parameter {par.get('name')!r}: "
                                    f"{value.get('value')!r} is not a number") from None
+        if any(c.name == name for c in components):
+            raise SSPError(f"{where}: two components are named {name!r}")
         components.append(Component(name, fmu, params))
     if not components:
         raise SSPError(f"{where}: the system has no components")
@@ -357,16 +360,44 @@ def read_ssd(ssd: Path, root: Path) -> System:
         connections.append((c.get("startElement"), c.get("startConnector"), c.get("endElement"), c.get("endConnector")))
     experiment = doc.find("ssd:DefaultExperiment", NS)
     duration = step = None
+    start = 0.0
     order = "gauss-seidel"
     if experiment is not None:
+        start = _number(experiment, "startTime", where, "0")
         if experiment.get("stopTime") is not None:
-            duration = float(experiment.get("stopTime")) - float(experiment.get("startTime", "0"))
+            stop = _number(experiment, "stopTime", where)
+            if not stop > start:
+                raise SSPError(f"{where}: ssd:DefaultExperiment: stopTime {stop!r} must be after startTime {start!r}")
+            duration = stop - start
         master = experiment.find(f"ssd:Annotations/ssc:Annotation[@type='{MASTER_ANNOTATION}']/{{{MASTER_NS}}}master",
                                  NS)
         if master is not None:
-            step = float(master.get("step")) if master.get("step") else None
+            step = _number(master, "step", where) if master.get("step") else None
+            if step is not None and not step > 0:
+                raise SSPError(f"{where}: the master annotation's step must be > 0 s (got {step!r})")
             order = master.get("order", order)
-    return System(doc.get("name", ssd.parent.name), components, connections, duration, step, order)
+            if order not in ORDERS:
+                raise SSPError(f"{where}: the master annotation's order must be one of {', '.join(ORDERS)} "
+                               f"(got {order!r})")
+    return System(doc.get("name", ssd.parent.name), components, connections, duration, step, order, start)
+
+
+#: The stepping orders of docs/model.md §5.
+ORDERS = ("gauss-seidel", "jacobi")
+#: Macro steps a run may have at most, as a scenario's (cosim.scenario.steps_problem).
+MAX_STEPS = 10**10
+
+
+def _number(element: ET.Element, attribute: str, where: str, default: str | None = None) -> float:
+    """The finite number ``element``'s ``attribute`` holds; :class:`SSPError` naming it otherwise."""
+    text = element.get(attribute, default)
+    try:
+        value = float(text)
+    except (TypeError, ValueError):
+        raise SSPError(f"{where}: {element.tag.split('}')[-1]} {attribute}: {text!r} is not a number") from None
+    if not math.isfinite(value):
+        raise SSPError(f"{where}: {element.tag.split('}')[-1]} {attribute}: must be finite (got {text!r})")
+    return value
 
 
 @dataclass
@@ -394,8 +425,8 @@ class SSPRecorder:
     first row). Memory is flat in the run length unless the trace is kept."""
 
     def __init__(self, signals: list[str], applied: list[str], order: str, step: float, nanosecond_grid: bool,
-                 path: Path | None = None, keep: bool = True) -> None:
-        self.signals, self.order, self.step = signals, order, step
+                 path: Path | None = None, keep: bool = True, start_time: float = 0.0) -> None:
+        self.signals, self.order, self.step, self.start_time = signals, order, step, start_time
         self.h_ns = round(step * 1e9) if nanosecond_grid else None
         self.keep = keep
         needed = ("controller.u", "bench.y", "reference.y_ref")
@@ -411,8 +442,8 @@ class SSPRecorder:
         self.writer = TraceWriter(path, ("time", *signals), name="trace.csv") if path is not None else None
 
     def _time(self, k0: int, n: int) -> np.ndarray:
-        k = np.arange(k0, k0 + n)
-        return k * self.h_ns / 1e9 if self.h_ns is not None else k * self.step
+        k = np.arange(k0, k0 + n)  # t_k = t_0 + k h, the master's time (the default experiment's startTime)
+        return self.start_time + (k * self.h_ns / 1e9 if self.h_ns is not None else k * self.step)
 
     def _append(self, bus: np.ndarray) -> None:
         """Rows of the trace: the bus at each point, its time first."""
@@ -518,6 +549,18 @@ def _read(path: Path, work: Path) -> System:
         except (zipfile.BadZipFile, OSError) as exc:
             raise SSPError(f"{path}: not an SSP archive: {exc}") from None
         root = work
+        # each FMU inside is unpacked again when it loads: its contents count against the same guard,
+        # checked before any is unpacked (a small archive may hold an FMU of zeros that fills the disk)
+        for inner in sorted(root.rglob("*.fmu")):
+            try:
+                with zipfile.ZipFile(inner) as fz:
+                    unpacked += sum(info.file_size for info in fz.infolist())
+            except (zipfile.BadZipFile, OSError) as exc:
+                raise SSPError(f"{path}: {inner.relative_to(root)}: not an FMU archive: {exc}") from None
+            if unpacked > MAX_UNPACKED_BYTES:
+                raise SSPError(f"{path}: with the FMUs inside it, unpacks to more than the "
+                               f"{MAX_UNPACKED_BYTES / 1e9:.3g} GB an SSP archive may hold "
+                               f"({inner.relative_to(root)} alone holds {fz_size(inner) / 1e9:.3g} GB)")
     ssd = root / "SystemStructure.ssd"
     if not ssd.is_file():
         raise SSPError(f"{path}: no SystemStructure.ssd")
@@ -525,6 +568,12 @@ def _read(path: Path, work: Path) -> System:
         return read_ssd(ssd, root)
     except SSPError as exc:  # read_ssd names the file inside; say which archive
         raise SSPError(f"{path}: {exc}") from None
+
+
+def fz_size(fmu: Path) -> int:
+    """The bytes the zip ``fmu`` unpacks to."""
+    with zipfile.ZipFile(fmu) as zf:
+        return sum(info.file_size for info in zf.infolist())
 
 
 def _system_master(system: System, path: Path, duration, step, order, timing, exchange_in_initialization,
@@ -540,6 +589,11 @@ def _system_master(system: System, path: Path, duration, step, order, timing, ex
         raise SSPError(f"{path}: no communication step: give --step (the file's master annotation has none)")
     if duration is None or not duration > 0:
         raise SSPError(f"{path}: no duration: give --duration (the file has no ssd:DefaultExperiment stopTime)")
+    if order not in ORDERS:
+        raise SSPError(f"{path}: the order must be one of {', '.join(ORDERS)} (got {order!r})")
+    if not duration / step <= MAX_STEPS:
+        raise SSPError(f"{path}: {duration!r} s in steps of {step!r} s is {duration / step:.3g} steps, more than "
+                       f"the {MAX_STEPS:.0e} a run may have")
     n_steps = round(duration / step)
     if abs(n_steps * step - duration) > 1e-9 * duration:
         raise SSPError(f"{path}: the step {step!r} s does not divide the duration {duration!r} s")
@@ -568,7 +622,7 @@ def _system_master(system: System, path: Path, duration, step, order, timing, ex
                     raise SSPError(f"{path}: input {comp.name}.{i} has two connections")
                 sources.setdefault(comp.name, {})[i] = f"{a}.{o}"
         slaves.append(DirectFMUSlave(comp.fmu, comp.name, inputs=ins, outputs=outs))
-    master = Master(step=step, order=order, settle=True, timing=timing,
+    master = Master(step=step, order=order, start_time=system.start_time, settle=True, timing=timing,
                     exchange_in_initialization=exchange_in_initialization, nanosecond_grid=nanosecond_grid)
     for slave in slaves:
         master.add_slave(slave)
@@ -589,7 +643,7 @@ def _run_system(system: System, master: Master, n_steps: int, folder: RunFolder 
             folder.start({}, running)
             part = folder.temporary("trace.csv")
         recorder = SSPRecorder(list(master.signals), applied, master.order, master.step, master.nanosecond_grid,
-                               part, keep_trace)
+                               part, keep_trace, start_time=master.start_time)
     except OSError as exc:
         raise folder.error(exc) from None
     status, error, stage = "ok", None, "stepping"

@@ -45,7 +45,8 @@ def page(metrics: dict[str, Any], law: str | None, files: list[str]) -> str:
     figures = "".join(f'<figure><img src="{escape(f)}" alt="{escape(CAPTIONS[Path(f).stem])}">'
                       f"<figcaption>{escape(CAPTIONS[Path(f).stem])}</figcaption></figure>" for f in shown)
     error = f"<p class=error>{escape(str(metrics['error']))}</p>" if metrics.get("error") else ""
-    others = "".join(f'<li><a href="{escape(f)}">{escape(f)}</a></li>' for f in files if f not in shown)
+    others = "".join(f'<li><a href="{escape(f)}">{escape(f)}</a></li>' for f in files
+                     if f not in shown and f != "metrics.json")  # linked once, below
     return f"""<!DOCTYPE html>
 <html lang="en"><head><meta charset="utf-8"><title>{name}</title>
 <style>body{{font-family:sans-serif;max-width:62em;margin:1em auto;padding:0 1em}}

@@ -553,7 +553,7 @@ def intervals(space: _Space, x: dict[str, float], r: np.ndarray, J: np.ndarray) 
             out[key] = "not identifiable"
         else:
             half = half_z * space.width[i]
-            out[key] = [x[key] - half, x[key] + half]
+            out[key] = [float(x[key] - half), float(x[key] + half)]  # plain floats (the same values)
     return out
 
 

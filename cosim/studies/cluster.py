@@ -472,7 +472,11 @@ def local_cluster(workers: int):
     dask.config.set(prefork.dask_config())  # for the nannies' restarts too, not only their start
     with _ignore_ctrl_c():
         return LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
-                            dashboard_address="127.0.0.1:0", silence_logs=logging.ERROR)
+                            dashboard_address="127.0.0.1:0",
+                            # a worker's ERROR lines are its heartbeat failing while the cluster stops
+                            # (after Ctrl-C, on a loaded machine: a traceback on the user's terminal);
+                            # a run's own failure comes back as its result, not as a log line
+                            silence_logs=logging.CRITICAL)
 
 
 @contextlib.contextmanager

@@ -135,3 +135,16 @@ def test_every_deferred_import_of_the_project_says_why(tmp_path):
     for package in PACKAGES[:2]:
         (tmp_path / package).mkdir()
     assert deferred_imports_without_a_reason(tmp_path) == ["cosim/m.py:2: from . import x"]
+
+
+def test_the_kernels_operation_codes_are_the_step_plans():
+    """The step plan's operation codes (cosim/execution/algorithm.py) are numbers the C kernel reads
+    by its own enum: the two lists must be the same names in the same order."""
+    from cosim.execution import algorithm
+
+    kernel = (ROOT / "cosim" / "execution" / "c" / "kernel.c").read_text(encoding="utf-8")
+    enum = re.search(r"enum cosim_op_code \{([^}]*)\}", kernel)
+    assert enum is not None, "kernel.c has no enum cosim_op_code"
+    names = [n.strip().removeprefix("OP_") for n in enum.group(1).split(",") if n.strip()]
+    assert names == list(algorithm.OP_NAMES)
+    assert [getattr(algorithm, n) for n in names] == list(range(len(names)))

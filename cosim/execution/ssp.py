@@ -553,14 +553,14 @@ def _read(path: Path, work: Path) -> System:
         # checked before any is unpacked (a small archive may hold an FMU of zeros that fills the disk)
         for inner in sorted(root.rglob("*.fmu")):
             try:
-                with zipfile.ZipFile(inner) as fz:
-                    unpacked += sum(info.file_size for info in fz.infolist())
+                size = unpacked_bytes(inner)
             except (zipfile.BadZipFile, OSError) as exc:
                 raise SSPError(f"{path}: {inner.relative_to(root)}: not an FMU archive: {exc}") from None
+            unpacked += size
             if unpacked > MAX_UNPACKED_BYTES:
                 raise SSPError(f"{path}: with the FMUs inside it, unpacks to more than the "
                                f"{MAX_UNPACKED_BYTES / 1e9:.3g} GB an SSP archive may hold "
-                               f"({inner.relative_to(root)} alone holds {fz_size(inner) / 1e9:.3g} GB)")
+                               f"({inner.relative_to(root)} alone holds {size / 1e9:.3g} GB)")
     ssd = root / "SystemStructure.ssd"
     if not ssd.is_file():
         raise SSPError(f"{path}: no SystemStructure.ssd")
@@ -570,9 +570,9 @@ def _read(path: Path, work: Path) -> System:
         raise SSPError(f"{path}: {exc}") from None
 
 
-def fz_size(fmu: Path) -> int:
-    """The bytes the zip ``fmu`` unpacks to."""
-    with zipfile.ZipFile(fmu) as zf:
+def unpacked_bytes(archive: Path) -> int:
+    """The bytes the zip ``archive`` unpacks to, from its directory (nothing unpacked)."""
+    with zipfile.ZipFile(archive) as zf:
         return sum(info.file_size for info in zf.infolist())
 
 

@@ -242,7 +242,7 @@ def cmd_run_ssp(args: argparse.Namespace) -> int:
     try:
         result = run_ssp(args.scenario, out, duration=args.duration, step=args.step, order=args.order,
                          exchange_in_initialization=args.exchange_in_initialization,
-                         nanosecond_grid=args.nanosecond_grid, keep_trace=False)
+                         nanosecond_grid=args.nanosecond_grid, keep_trace=False, isolate=not args.in_process)
     except SSPError as exc:
         raise CliError(f"cosim: {exc}") from None
     except OutputError as exc:  # a folder that cannot take the run, or one in use: as `cosim run SCENARIO`
@@ -250,6 +250,8 @@ def cmd_run_ssp(args: argparse.Namespace) -> int:
     m = result.metrics
     print(f"{m['system']}: {m['status']} after {m['steps']} of {m['steps_planned']} steps ({m['order']}); "
           f"results in {out}/")
+    for warning in m.get("warnings", []):
+        print(f"cosim: {args.scenario}: warning: {warning}", file=sys.stderr)
     if not result.ok:
         print(f"cosim: {args.scenario}: {result.status}: {result.error}", file=sys.stderr)
         return _exit_code(result)
@@ -271,8 +273,10 @@ def cmd_export_ssp(args: argparse.Namespace) -> int:
 def cmd_run(args: argparse.Namespace) -> int:
     if args.scenario and args.scenario.endswith(".ssp"):
         return cmd_run_ssp(args)
-    if args.step is not None or args.order is not None or args.exchange_in_initialization or args.nanosecond_grid:
-        raise CliError("cosim: --step, --order, --exchange-in-initialization and --nanosecond-grid apply to an "
+    if args.step is not None or args.order is not None or args.exchange_in_initialization or args.nanosecond_grid \
+            or args.in_process:
+        raise CliError("cosim: --step, --order, --exchange-in-initialization, --nanosecond-grid and --in-process "
+                       "apply to an "
                        ".ssp file; a scenario sets its step and order in master:")
     scenario, _ = _load(args.scenario, args.set)
     scenario = _with_duration(scenario, args.duration)
@@ -607,6 +611,9 @@ def parser() -> argparse.ArgumentParser:
     r.add_argument("--nanosecond-grid", action="store_true",
                    help="an .ssp: communication points in whole nanoseconds, t_k = k*h_ns/1e9, each step "
                         "t_{k+1} - t_k long, as libcosim computes them (default: t_k = k*h, every step h)")
+    r.add_argument("--in-process", action="store_true",
+                   help="an .ssp: run its FMUs in this process, not in the supervised child process that "
+                        "survives an FMU's crash or hang (for a debugger)")
     r.set_defaults(func=cmd_run)
     x = sub.add_parser("export-ssp", help="write a scenario as an SSP 1.0 archive of four FMUs",
                        description="Write the scenario's system (controller, load PID, bench, references) as an "

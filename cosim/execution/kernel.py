@@ -30,6 +30,7 @@ from controller.base import ControlOutput, Measurement, Reference
 from fmu_plant.build import BuildError, native_library
 
 from .algorithm import Op, step_times
+from .calls import CALLS, RECORD
 from .slaves import SlaveError
 from .stepper import Between, System, bad_output, controller_error
 
@@ -85,6 +86,7 @@ class _Context(ctypes.Structure):
         ("step_ns", c_longlong),
         ("ops", POINTER(_Op)),
         ("n_ops", c_size_t),
+        ("where", c_void_p),
     ]
 
 
@@ -104,7 +106,7 @@ class Kernel:
     inputs; ``out_first``: where its outputs start on the bus), a step plan, a bus and a block of
     rows to record into."""
 
-    CALLS = ("fmi2SetReal", "fmi2DoStep", "fmi2GetReal", "the compiled controller")
+    CALLS = CALLS[:4]  # its failed_call codes
 
     def __init__(self, slaves, inputs, out_first, n_bus: int, t0: float, h: float, plan: tuple[Op, ...], block: int,
                  sources: list[int] = (), nanosecond_grid: tuple[int, int] | None = None) -> None:
@@ -144,6 +146,7 @@ class Kernel:
             self._ctx.start_ns, self._ctx.step_ns = nanosecond_grid
         self._ops = (_Op * len(plan))(*((op.code, op.slave) for op in plan))
         self._ctx.ops, self._ctx.n_ops = self._ops, len(plan)
+        self._ctx.where = RECORD.address  # the call under way, for a supervising process
         self.reference = np.zeros((block, 4))
         self._ctx.reference = self.reference.ctypes.data_as(POINTER(c_double))
         self.twin = None

@@ -113,6 +113,7 @@ class Master:
     def add_slave(self, slave: Slave) -> None:
         if any(s.name == slave.name for s in self.slaves):
             raise ValueError(f"a slave named {slave.name!r} exists already")
+        slave.index = len(self.slaves)  # for the record of the call under way (calls.py)
         self.slaves.append(slave)
         self.signals += [f"{slave.name}.{o}" for o in slave.outputs]
 
@@ -170,8 +171,11 @@ class Master:
         observers: Sequence[Observer] = (),
         progress: Callable[[int], None] | None = None,
         stop: StopSignals | None = None,
+        terminate: bool = True,
     ) -> int:
         """Set the slaves up, run ``n_steps`` macro steps, terminate; return the steps done.
+        ``terminate=False``: leave the slaves to the caller's :meth:`terminate` (after it saved
+        the results: a foreign FMU may crash in ``fmi2FreeInstance``).
 
         Raises :class:`SlaveError` or :class:`Interrupted` with ``.steps_done`` set, after the
         observers have seen every completed step. ``stop``: the caller's signal handling (entered
@@ -216,12 +220,17 @@ class Master:
             raise
         finally:
             own.close()
-            for slave in self.slaves:
-                slave.terminate()
-                log = getattr(slave, "log", None)
-                if log is not None:
-                    log.listener = None
+            if terminate:
+                self.terminate()
         return k
+
+    def terminate(self) -> None:
+        """Every slave terminated (and freed, unless kept for reuse), its log detached."""
+        for slave in self.slaves:
+            slave.terminate()
+            log = getattr(slave, "log", None)
+            if log is not None:
+                log.listener = None
 
     def _system(self, n_steps: int) -> System:
         """The run's wiring, checked: the bus index of every input, source and measurement."""

@@ -45,6 +45,21 @@ from fmpy.fmi2 import (
 )
 from fmpy.logging import addLoggerProxy
 
+from .calls import (
+    DO_STEP,
+    ENTER_INIT,
+    EXIT_INIT,
+    FREE,
+    GET_REAL,
+    INSTANTIATE,
+    PARAMETERS,
+    RECORD,
+    RESET,
+    SET_REAL,
+    SETUP,
+    TERMINATE,
+)
+
 
 class SlaveError(RuntimeError):
     """A slave refused a call or failed a step; ``str()`` names the slave and the time."""
@@ -179,6 +194,8 @@ class FMUSlave:
         self._fmu = None
         self._unzipdir: str | None = None
         self.log = SlaveLog(name)
+        #: its place among the master's slaves, for the record of the call under way (calls.py)
+        self.index = -1
 
     def _log(self, status: int, message: bytes | str) -> None:
         # Called by the FMU, through FMPy's proxy and the dispatcher, from any FMI call, the C kernel's included.
@@ -199,7 +216,9 @@ class FMUSlave:
             self._instantiate()
         fmu = self._fmu
         try:
+            RECORD.enter(self.index, SETUP)
             fmu.setupExperiment(startTime=start_time)
+            RECORD.enter(self.index, PARAMETERS)
             for key, value in parameters.items():
                 var = self._vars.get(key)
                 if var is None or var.causality != "parameter":
@@ -208,18 +227,24 @@ class FMUSlave:
                     fmu.setInteger([var.valueReference], [int(value)])
                 else:
                     fmu.setReal([var.valueReference], [float(value)])
+            RECORD.enter(self.index, ENTER_INIT)
             fmu.enterInitializationMode()
         except SlaveError:
             raise
         except Exception as exc:
             raise SlaveError(f"{self.name}: initialisation failed: {self._why(exc)}") from None
+        finally:
+            RECORD.left()
 
     def exit_initialization(self) -> None:
         """The second half of :meth:`setup`: ``fmi2ExitInitializationMode``."""
         try:
+            RECORD.enter(self.index, EXIT_INIT)
             self._fmu.exitInitializationMode()
         except Exception as exc:
             raise SlaveError(f"{self.name}: initialisation failed: {self._why(exc)}") from None
+        finally:
+            RECORD.left()
 
     def _reset(self) -> bool:
         """Bring a kept instance back to its instantiated state; ``False`` when there is none
@@ -228,22 +253,31 @@ class FMUSlave:
             return False
         self.log.clear()
         try:
+            RECORD.enter(self.index, RESET)
             self._fmu.reset()
         except Exception:
             self.close()
             return False
+        finally:
+            RECORD.left()
         return True
 
     def _instantiate(self) -> None:
         self.log.clear()
         self._unzipdir = extract(str(self.path), tempfile.mkdtemp(prefix=f"cosim-{self.name}-"))
         _unzipped(self._unzipdir)
-        fmu = FMU2Slave(
-            guid=self.description.guid,
-            unzipDirectory=self._unzipdir,
-            modelIdentifier=self.description.coSimulation.modelIdentifier,
-            instanceName=self.name,
-        )
+        RECORD.enter(self.index, INSTANTIATE)  # loading the binary runs its initialisers
+        try:
+            fmu = FMU2Slave(
+                guid=self.description.guid,
+                unzipDirectory=self._unzipdir,
+                modelIdentifier=self.description.coSimulation.modelIdentifier,
+                instanceName=self.name,
+            )
+        except Exception as exc:
+            raise SlaveError(f"{self.name}: its binary cannot be loaded: {exc}") from None
+        finally:
+            RECORD.left()
         self._fmu = fmu
         # The FMU's log lines are kept (self.log) so a failure can say why; the callback
         # structure must live as long as the instance. FMPy's proxy (which formats printf-style
@@ -257,32 +291,49 @@ class FMUSlave:
         self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
         addLoggerProxy(byref(self._callbacks))  # formats the FMU's printf-style messages
         try:
+            RECORD.enter(self.index, INSTANTIATE)
             fmu.instantiate(callbacks=self._callbacks, loggingOn=False)
         except Exception as exc:
             raise SlaveError(f"{self.name}: initialisation failed: {self._why(exc)}") from None
+        finally:
+            RECORD.left()
 
     def _why(self, exc: Exception) -> str:
         return f"{exc}{self.log.why()}"
 
     def set_inputs(self, values: Sequence[float]) -> None:
-        self._fmu.setReal(self._in_vr, values)
+        RECORD.enter(self.index, SET_REAL)
+        try:
+            self._fmu.setReal(self._in_vr, values)
+        finally:
+            RECORD.left()
 
     def do_step(self, t: float, h: float) -> None:
+        RECORD.enter(self.index, DO_STEP)
         try:
             self._fmu.doStep(currentCommunicationPoint=t, communicationStepSize=h)
         except Exception as exc:
             raise SlaveError(f"{self.name}: step at t = {t:.9g} s failed: {self._why(exc)}") from None
+        finally:
+            RECORD.left()
 
     def get_outputs(self) -> list[float]:
-        return self._fmu.getReal(self._out_vr)
+        RECORD.enter(self.index, GET_REAL)
+        try:
+            return self._fmu.getReal(self._out_vr)
+        finally:
+            RECORD.left()
 
     def terminate(self) -> None:
         if self.reuse and self._fmu is not None:
             try:
+                RECORD.enter(self.index, TERMINATE)
                 self._fmu.terminate()
                 return
             except Exception:
                 pass  # an instance that cannot end its run cleanly is not reused
+            finally:
+                RECORD.left()
         self.close()
 
     def close(self) -> None:
@@ -290,13 +341,17 @@ class FMUSlave:
         fmu, self._fmu = self._fmu, None
         if fmu is not None:
             try:
+                RECORD.enter(self.index, TERMINATE)
                 fmu.terminate()
             except Exception:
                 pass
             try:
+                RECORD.enter(self.index, FREE)
                 fmu.freeInstance()
             except Exception:
                 pass
+            finally:
+                RECORD.left()
         if self._unzipdir is not None:
             shutil.rmtree(self._unzipdir, ignore_errors=True)
             _UNZIPPED.discard(self._unzipdir)
@@ -445,15 +500,24 @@ class DirectFMUSlave(FMUSlave):
         buf = self._in_vals
         for i, value in enumerate(values):
             buf[i] = value
-        if self._c_set(self._component, self._in_vrs, self._n_in, buf) > 1:  # > fmi2Warning
+        RECORD.enter(self.index, SET_REAL)
+        status = self._c_set(self._component, self._in_vrs, self._n_in, buf)
+        RECORD.left()
+        if status > 1:  # > fmi2Warning
             raise SlaveError(f"{self.name}: fmi2SetReal refused {list(values)}{self._last_message()}")
 
     def do_step(self, t: float, h: float) -> None:
-        if self._c_step(self._component, t, h, 1) > 1:
+        RECORD.enter(self.index, DO_STEP)
+        status = self._c_step(self._component, t, h, 1)
+        RECORD.left()
+        if status > 1:
             raise SlaveError(f"{self.name}: step at t = {t:.9g} s failed{self._last_message()}")
 
     def get_outputs(self) -> list[float]:
-        if self._c_get(self._component, self._out_vrs, self._n_out, self._out_vals) > 1:
+        RECORD.enter(self.index, GET_REAL)
+        status = self._c_get(self._component, self._out_vrs, self._n_out, self._out_vals)
+        RECORD.left()
+        if status > 1:
             raise SlaveError(f"{self.name}: fmi2GetReal failed{self._last_message()}")
         return self._out_vals[:]
 

@@ -34,6 +34,8 @@ and time in whole nanoseconds (``nanosecond_grid``); it ignores Enumeration vari
 from __future__ import annotations
 
 import contextlib
+import dataclasses
+import functools
 import io
 import math
 import os
@@ -41,6 +43,7 @@ import shutil
 import tempfile
 import xml.etree.ElementTree as ET
 import zipfile
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -55,12 +58,15 @@ from controller.laws import Continuous
 
 from ..fmus import build_all
 from ..scenario import Scenario
+from .algorithm import step_times
+from .calls import CONTROLLER, DO_STEP, GET_REAL, SET_REAL
 from .folder import RunFolder
 from .master import Interrupted, Master
 from .recorder import MetricSums, TraceError, TraceWriter
 from .run import make_controller
 from .signals import StopSignals, hold_for_test
 from .slaves import DirectFMUSlave, SlaveError
+from .supervise import Death, run_supervised
 
 NS = {
     "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
@@ -437,7 +443,10 @@ class SSPRecorder:
             self._alpha = signals.index("controller.alpha") if "controller.alpha" in signals else None
         self.sums = MetricSums()
         self.rows = 0  # rows observed (the steps done)
-        self._pending: tuple[np.ndarray, np.ndarray, np.ndarray | None] | None = None  # u, e, alpha of a chunk
+        self._pending: tuple[int, np.ndarray, np.ndarray, np.ndarray | None] | None = None  # chunk, u, e, alpha
+        self._chunk = -1  # the chunks observed, counted from 0
+        #: the sums through each recent chunk, once folded: those of the rows in the file when writing it failed
+        self._through: dict[int, MetricSums] = {}
         self._chunks: list[np.ndarray] = []
         self.writer = TraceWriter(path, ("time", *signals), name="trace.csv") if path is not None else None
 
@@ -446,18 +455,19 @@ class SSPRecorder:
         return self.start_time + (k * self.h_ns / 1e9 if self.h_ns is not None else k * self.step)
 
     def _append(self, bus: np.ndarray) -> None:
-        """Rows of the trace: the bus at each point, its time first."""
+        """Rows of the trace: the bus at each point, its time first (tagged with their chunk)."""
         n = bus.shape[0]
         if self.keep:
             self._chunks.append(bus.copy())
         if self.writer is not None and n:
             self.writer.append([self._time(self.rows, n), *(np.ascontiguousarray(bus[:, j])
-                                                            for j in range(bus.shape[1]))])
+                                                            for j in range(bus.shape[1]))], tag=self._chunk)
 
     def observe_rows(self, rows: np.ndarray, n_bus: int) -> None:
         bus, inputs = rows[:, :n_bus], rows[:, n_bus:]
         if not rows.shape[0]:
             return
+        self._chunk += 1
         self._append(bus)
         self.rows += rows.shape[0]
         if not self.paper:
@@ -466,13 +476,13 @@ class SSPRecorder:
         self._fold_pending(alpha[0] if alpha is not None else np.nan)
         u = np.ascontiguousarray(inputs[:, self._u])
         e = np.ascontiguousarray(bus[:, self._y] - bus[:, self._y_ref])
-        self._pending = (u, e, alpha)
+        self._pending = (self._chunk, u, e, alpha)
 
     def _fold_pending(self, next_alpha: float) -> None:
         """Fold the chunk that waited for the ``alpha`` of the row after it."""
         if self._pending is None:
             return
-        u, e, alpha = self._pending
+        chunk, u, e, alpha = self._pending
         if alpha is None:
             alpha = np.full(u.shape, np.nan)
         elif self.order == "gauss-seidel":
@@ -480,6 +490,12 @@ class SSPRecorder:
         with np.errstate(over="ignore", invalid="ignore"):
             self.sums.add(u, e, alpha)
         self._pending = None
+        self._through[chunk] = dataclasses.replace(self.sums)
+        self._through.pop(chunk - 2 * TraceWriter.MAX_PENDING - 2, None)  # older than any write in flight
+
+    def written_only(self, error: TraceError) -> None:
+        """After writing the trace failed: the metrics' sums of the rows in the file only."""
+        self.sums = self._through.get(error.written, MetricSums()) if error.written is not None else MetricSums()
 
     def close(self, final_bus: list[float] | None) -> None:
         """The last row (the bus at ``t_N``, when the run completed) and the trace file closed;
@@ -506,7 +522,7 @@ class SSPRecorder:
 def run_ssp(path: str | Path, out_dir: str | Path | None = None, *, duration: float | None = None,
             step: float | None = None, order: str | None = None, timing: bool = False,
             exchange_in_initialization: bool = False, nanosecond_grid: bool = False,
-            keep_trace: bool = True) -> SSPResult:
+            keep_trace: bool = True, isolate: bool = True) -> SSPResult:
     """Run the SSP archive (or the folder holding ``SystemStructure.ssd``) ``path``.
 
     ``duration``, ``step`` and ``order`` default to the file's default experiment and master
@@ -522,6 +538,11 @@ def run_ssp(path: str | Path, out_dir: str | Path | None = None, *, duration: fl
     ``trace.csv`` streamed to it as the run goes (``keep_trace=False``: not kept in memory as
     well) and ``metrics.json`` written however the run ends (a signal: ``interrupted``, with the
     steps done; a full disk: ``failed``). Raises :class:`SSPError` for a file it cannot run.
+
+    ``isolate`` (the default): the FMUs run in a supervised child process
+    (:mod:`cosim.execution.supervise`), so that one that crashes (a NULL pointer, an abort) or
+    hangs ends the run with ``metrics.json`` saying which component, in which call, and the trace
+    keeps its whole rows; ``isolate=False`` runs them in this process (for a debugger).
     """
     path = Path(path)
     with StopSignals() as stop, contextlib.ExitStack() as stack:
@@ -531,7 +552,7 @@ def run_ssp(path: str | Path, out_dir: str | Path | None = None, *, duration: fl
         master, n_steps = _system_master(system, path, duration, step, order, timing, exchange_in_initialization,
                                          nanosecond_grid)
         folder = stack.enter_context(RunFolder(out_dir)) if out_dir is not None else None
-        return _run_system(system, master, n_steps, folder, stop, keep_trace)
+        return _run_system(system, master, n_steps, folder, stop, keep_trace, isolate, work)
 
 
 def _read(path: Path, work: Path) -> System:
@@ -631,11 +652,24 @@ def _system_master(system: System, path: Path, duration, step, order, timing, ex
     return master, n_steps
 
 
+@dataclass
+class _Stepped:
+    """How the stepping ended, in this process or in the supervised child (pickled back)."""
+
+    status: str
+    error: str | None
+    final_bus: list[float] | None
+    timings: dict[str, float]
+    stage: str = "stepping"
+
+
 def _run_system(system: System, master: Master, n_steps: int, folder: RunFolder | None, stop: StopSignals,
-                keep_trace: bool) -> SSPResult:
-    """The run, its trace streamed and its metrics written, however it ends."""
+                keep_trace: bool, isolate: bool, work: Path) -> SSPResult:
+    """The run, its trace streamed and its metrics written, however it ends; with ``isolate``, the
+    FMUs in a supervised child process (:mod:`cosim.execution.supervise`) and the recorder here."""
     names = [c.name for c in system.components]
     applied = [f"{s.name}.{i}" for s in master.slaves for i in s.inputs]
+    n_bus = len(master.signals)
     running = {"status": "running", "system": system.name, "pid": os.getpid(), "steps_planned": n_steps}
     try:
         part = None
@@ -646,42 +680,54 @@ def _run_system(system: System, master: Master, n_steps: int, folder: RunFolder 
                                part, keep_trace, start_time=master.start_time)
     except OSError as exc:
         raise folder.error(exc) from None
-    status, error, stage = "ok", None, "stepping"
     hold_for_test("setup", stop)
+    warnings: list[str] = []
     try:
-        master.run(n_steps, {c.name: c.parameters for c in system.components}, observers=[recorder], stop=stop)
-    except Interrupted as exc:
-        status, error = "interrupted", str(exc)
-    except TraceError:
-        pass  # said below, when the recorder closes
-    except SlaveError as exc:
-        status, error = "failed", str(exc)
-    except Exception as exc:  # a bug: keep what was computed, say why
-        status, error = "failed", f"{type(exc).__name__}: {exc}"
+        if isolate:
+            child_tmp = work / "fmus"
+            child_tmp.mkdir()
+            stepped, death = run_supervised(functools.partial(_step, system, master, n_steps, stop),
+                                            master.terminate, stop, child_tmp,
+                                            on_rows=lambda rows: recorder.observe_rows(rows, n_bus),
+                                            row_len=n_bus + len(applied))
+            if stepped is None:
+                stepped = _after_death(death, master, names, recorder.rows, stop)
+            elif death is not None:  # the results were all sent: only the ending failed
+                warnings.append(f"after the run, {death.describe(names, _time_of(master))}")
+        else:
+            try:
+                stepped = _step(system, master, n_steps, stop, recorder)
+            finally:
+                master.terminate()
+    except TraceError:  # writing the trace failed (said below, when the recorder closes)
+        stepped = _Stepped("ok", None, None, {})
+    status, error, stage = stepped.status, stepped.error, stepped.stage
     hold_for_test("trace", stop)
     steps = recorder.rows
-    trace_failed = False
     try:
-        recorder.close(master.final_bus if status == "ok" else None)
-    except TraceError as exc:  # a full disk: the file keeps its whole rows, no metrics over them
-        trace_failed = True
+        recorder.close(stepped.final_bus if status == "ok" else None)
+    except TraceError as exc:  # a full disk: the file keeps its whole rows, the metrics are theirs
         status, stage = "failed", "writing the trace"
         error = f"{error}; {exc}" if error else str(exc)
+        recorder.written_only(exc)
         steps = min(steps, exc.rows)  # the rows in the file
     if stop.signal is not None and status == "ok":  # it came after the last step
         status, stage = "interrupted", "writing the trace"
         error = (f"interrupted by {stop.name} after the last step, while the trace was written; "
                  f"all {steps} steps are in it")
     metrics: dict[str, Any] = {
-        **({} if trace_failed else recorder.metrics()),
+        **recorder.metrics(),
         "status": status, "error": error, "steps": steps, "steps_planned": n_steps, "order": master.order,
         "step": master.step, "system": system.name, "components": names,
         "exchange_in_initialization": master.exchange_in_initialization, "nanosecond_grid": master.nanosecond_grid,
+        "isolated": isolate,
     }
+    if warnings:
+        metrics["warnings"] = warnings
     if status != "ok":
         metrics["stopped_while"] = stage
     if master.timing:
-        metrics["timings_s"] = dict(master.timings)
+        metrics["timings_s"] = dict(stepped.timings)
     metrics = {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in metrics.items()}
     trace = recorder.trace()
     if folder is not None:
@@ -693,6 +739,38 @@ def _run_system(system: System, master: Master, n_steps: int, folder: RunFolder 
                 status = metrics["status"] = "failed"
             error = metrics["error"] = f"{error}; {reason}" if error else reason
     return SSPResult(trace, metrics, status, error, signal=stop.signal)
+
+
+def _step(system: System, master: Master, n_steps: int, stop: StopSignals, observer) -> _Stepped:
+    """The steps, each chunk's rows to ``observer``; the slaves are left for ``master.terminate()``."""
+    status, error = "ok", None
+    try:
+        master.run(n_steps, {c.name: c.parameters for c in system.components}, observers=[observer], stop=stop,
+                   terminate=False)
+    except Interrupted as exc:
+        status, error = "interrupted", str(exc)
+    except TraceError:
+        pass  # said when the recorder closes
+    except SlaveError as exc:
+        status, error = "failed", str(exc)
+    except Exception as exc:  # a bug: keep what was computed, say why
+        status, error = "failed", f"{type(exc).__name__}: {exc}"
+    return _Stepped(status, error, getattr(master, "final_bus", None), dict(master.timings))
+
+
+def _time_of(master: Master) -> Callable[[int], float]:
+    times = step_times(master.start_time, master.step, master.nanosecond_grid)
+    return lambda k: times(k)[0]
+
+
+def _after_death(death: Death, master: Master, names: list[str], steps: int, stop: StopSignals) -> _Stepped:
+    """How a run whose child process died ended: why, and where."""
+    error = death.describe(names, _time_of(master))
+    status = "failed"
+    if death.killed and stop.signal is not None:
+        status, error = "interrupted", f"interrupted by {stop.name}: {error}"
+    stage = "stepping" if death.call in (SET_REAL, DO_STEP, GET_REAL, CONTROLLER) or death.step >= 0 else "setting up"
+    return _Stepped(status, f"{error}; the trace keeps the {steps} steps before", None, {}, stage)
 
 
 __all__ = ["SSPError", "enumerations_as_integers", "export_ssp", "read_ssd", "run_ssp"]

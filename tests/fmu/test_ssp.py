@@ -401,6 +401,29 @@ def test_a_signal_after_the_last_step_keeps_the_finished_ssp_run(exported, tmp_p
     assert [p.name for p in out.iterdir() if p.name.startswith(".")] == []
 
 
+def test_a_full_disk_during_an_ssp_run_keeps_whole_rows_and_their_metrics(exported, tmp_path):
+    """Issue 25: the paper metrics of the rows the file kept (they were omitted), one line, exit 1."""
+    from tests.cosim.test_reliability import in_namespace, namespace_with_tmpfs
+
+    namespace_with_tmpfs()
+    mount = tmp_path / "disk"
+    script = (f"{sys.executable} -m cosim run {exported} --duration 60 --out {mount}/run 2> {tmp_path}/err; "
+              f"echo $? > {tmp_path}/rc; cp -a {mount}/run {tmp_path}/kept")
+    proc = in_namespace(script, mount, "size=16m", tmp_path)  # a chunk of 10 000 rows is about 5 MB
+    assert proc.returncode == 0, proc.stderr
+    assert (tmp_path / "rc").read_text().strip() == "1"
+    err = (tmp_path / "err").read_text()
+    assert "Traceback" not in err and len(err.splitlines()) == 1 and "No space left on device" in err, err
+    metrics = json.loads((tmp_path / "kept" / "metrics.json").read_text())
+    assert metrics["status"] == "failed" and metrics["stopped_while"] == "writing the trace"
+    _, rows = _whole_rows(tmp_path / "kept" / "trace.csv")
+    assert 10_000 <= metrics["steps"] == len(rows) < 300_000
+    # the metrics are those of the rows in the file: recomputed from the native run's first steps
+    native = run_scenario(scenario(duration=metrics["steps"] * 2e-4), None)
+    assert metrics["energy"] == native.metrics["energy"]
+    assert metrics["max_abs_error"] == native.metrics["max_abs_error"]
+
+
 def test_an_ssp_run_streams_the_trace_it_keeps_in_memory(exported, tmp_path):
     """The trace file holds the in-memory trace's every row, t_0 .. t_N, at full precision."""
     kept = run_ssp(exported, tmp_path / "a")

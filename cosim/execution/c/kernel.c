@@ -24,6 +24,10 @@
  * controller included. Both return 0, or the failing FMI status with ctx->failed_slave and
  * ctx->failed_call set. With ctx->timing set, the time spent in the controller and in each
  * slave's calls is summed into ctx->ns (for the benchmark's split).
+ *
+ * Every call is noted in ctx->where before it is made (the slave, the call's code as in
+ * failed_call, the step) and marked returned after (code -1): a supervising process reads there
+ * which call a crashed process died in (cosim/execution/calls.py).
  */
 #define _POSIX_C_SOURCE 199309L
 #include <stddef.h>
@@ -89,7 +93,16 @@ typedef struct {
     /* the step plan */
     const cosim_op *ops;
     size_t n_ops;
+    /* the call under way: [0] slave (-1 the controller), [1] call (-1 none), [2] step */
+    volatile long long *where;
 } cosim_context;
+
+enum { NO_CALL = -1 };
+
+static void enter(cosim_context *ctx, long long slave, long long call) {
+    ctx->where[0] = slave;
+    ctx->where[1] = call;
+}
 
 enum { FMI2_WARNING = 1 };
 
@@ -114,7 +127,9 @@ static int set_inputs(cosim_context *ctx, size_t i, double *applied) {
         s->in_values[j] = ctx->bus[s->in_src[j]];
         applied[j] = s->in_values[j];
     }
+    enter(ctx, (long long)i, 0);
     status = s->set_real(s->component, s->in_vr, s->n_in, s->in_values);
+    ctx->where[1] = NO_CALL;
     if (ctx->timing) ctx->ns[1 + i] += now_ns() - t0;
     return status > FMI2_WARNING ? fail(ctx, i, 0, status) : 0;
 }
@@ -122,7 +137,10 @@ static int set_inputs(cosim_context *ctx, size_t i, double *applied) {
 static int get_outputs(cosim_context *ctx, size_t i) {
     cosim_slave *s = &ctx->slaves[i];
     double t0 = ctx->timing ? now_ns() : 0.0;
-    int status = s->get_real(s->component, s->out_vr, s->n_out, ctx->bus + s->out_first);
+    int status;
+    enter(ctx, (long long)i, 2);
+    status = s->get_real(s->component, s->out_vr, s->n_out, ctx->bus + s->out_first);
+    ctx->where[1] = NO_CALL;
     if (ctx->timing) ctx->ns[1 + i] += now_ns() - t0;
     return status > FMI2_WARNING ? fail(ctx, i, 2, status) : 0;
 }
@@ -130,7 +148,10 @@ static int get_outputs(cosim_context *ctx, size_t i) {
 static int step(cosim_context *ctx, size_t i, double t, double h) {
     cosim_slave *s = &ctx->slaves[i];
     double t0 = ctx->timing ? now_ns() : 0.0;
-    int status = s->do_step(s->component, t, h, 1);
+    int status;
+    enter(ctx, (long long)i, 1);
+    status = s->do_step(s->component, t, h, 1);
+    ctx->where[1] = NO_CALL;
     if (ctx->timing) ctx->ns[1 + i] += now_ns() - t0;
     return status > FMI2_WARNING ? fail(ctx, i, 1, status) : 0;
 }
@@ -143,7 +164,9 @@ static int control(cosim_context *ctx, size_t row, double t) {
     int status;
     double t0 = ctx->timing ? now_ns() : 0.0;
     for (j = 0; j < 5; j++) measured[j] = ctx->bus[ctx->measured_index[j]];
+    enter(ctx, -1, 3);
     status = ctx->control(ctx->control_state, t, measured, ctx->reference + 4 * row, ctx->bus + ctx->control_first);
+    ctx->where[1] = NO_CALL;
     if (ctx->timing) ctx->ns[0] += now_ns() - t0;
     if (status != 0) {
         ctx->failed_slave = -1;
@@ -165,6 +188,7 @@ static int macro_step(cosim_context *ctx, size_t row, int with_control) {
     double *record = ctx->rows + row * ctx->row_len;
     size_t j, i;
     int status = 0;
+    ctx->where[2] = (long long)k;
     for (j = 0; j < ctx->n_ops; j++) {
         const cosim_op *op = &ctx->ops[j];
         switch (op->code) {

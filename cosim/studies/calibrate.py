@@ -50,8 +50,6 @@ from typing import Any
 import numpy as np
 import yaml
 
-from fmu_plant import physics as ph
-
 from .. import scenario as sc
 from ..execution.files import atomic_write, replacing
 from ..execution.folder import RunFolder
@@ -61,6 +59,7 @@ from ..fmus import build_all
 from ..reports import calibration_figures, table
 from .calibrate_schema import Calibration, CalibrationError, checked_bench, checked_trace, load_calibration
 from .cluster import ClusterError, Pool, fmu_folder, open_pool, run_batch
+from .relative import applied
 from .sweep import Progress
 from .sweep_schema import nest
 
@@ -172,17 +171,6 @@ def metrics_problem(cal: Calibration, source: Path, fmu_dir: str) -> dict[str, A
                       for rule in (*table.BANDS, *table.MOTION_BANDS)]
     return {"kind": "metrics", "targets": targets, "relations": relations, "fmu_dir": fmu_dir,
             **({"relative": dict(cal.relative)} if cal.relative else {})}
-
-
-def applied(point: dict[str, Any], relative: dict[str, str], bench: dict[str, Any]) -> dict[str, Any]:
-    """The point as the model takes it: a ``relative`` parameter's searched factor times the value of
-    its expression over the bench (the bench's defaults, then ``bench``, then the point's own values)."""
-    if not relative:
-        return point
-    values = {**ph.bench_defaults(), **bench,
-              **{k.partition(".")[2]: v for k, v in point.items() if k.startswith("bench.") and k not in relative}}
-    return {**point, **{key: point[key] * table.value_of(expression, {"bench": values})
-                        for key, expression in relative.items()}}
 
 
 def base_bench(problem: dict[str, Any]) -> dict[str, Any]:

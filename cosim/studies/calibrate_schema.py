@@ -18,7 +18,8 @@ the run's ``metrics.json`` (``mean_abs_error``, ``by_phase.motion.mean_alpha``) 
 value or a ``band: [lo, hi]``, a ``weight`` and a ``scale``.
 
 ``relative`` maps a bench parameter to an expression over bench values (``bench.F_s: bench.F_c``):
-its bounds are then factors, and the bench gets the factor times the expression at each point.
+its bounds are then factors, and the bench gets the factor times the expression at each point
+(:mod:`cosim.studies.relative`, shared with sweep files).
 
 Bounds must lie inside the ranges docs/model.md §2.2 lets a calibration move a value
 (:data:`fmu_plant.physics.PLAUSIBLE_RANGES`, :data:`cosim.scenario.SENSING_RANGES`); a bench
@@ -40,6 +41,7 @@ from fmu_plant import physics as ph
 
 from .. import scenario as sc
 from ..reports import table
+from . import relative as relative_values
 from .sweep_schema import check_path
 
 #: A column name of a trace header; the first line's length read at most.
@@ -151,11 +153,7 @@ class Calibration(sc.Strict):
     choices: dict[str, Annotated[list[float | int | str], Field(min_length=2)]] = Field(
         default_factory=dict, description="discrete values searched (cma: a coordinate rounded to a choice)"
     )
-    relative: dict[str, str] = Field(
-        default_factory=dict,
-        description="parameters whose bounds are factors of an expression over bench values "
-                    "(bench.F_s: bench.F_c searches F_s / F_c); the bench gets the factor times the expression",
-    )
+    relative: dict[str, str] = Field(default_factory=dict, description=relative_values.DESCRIPTION)
     optimizer: Optimizer = Optimizer()
 
     @field_validator("bench")
@@ -185,10 +183,6 @@ class Calibration(sc.Strict):
             raise ValueError("cma searches two parameters or more; use least_squares for one")
         if self.targets is None and (self.relations or self.acceptance or self.choices):
             raise ValueError("relations, acceptance and choices apply to metrics mode (targets)")
-        for key, expression in self.relative.items():
-            problem = table.check_expression(expression)
-            if problem:
-                raise ValueError(f"relative.{key}: {problem}")
         if self.choices and self.optimizer.method != "cma":
             raise ValueError("choices are searched by cma only (a finite difference does not see a choice)")
         if self.targets is not None and not (self.relations or self.acceptance
@@ -249,22 +243,6 @@ def check_parameter(key: str, bounds: Bounds, trace_mode: bool, known_bench: dic
     return None
 
 
-def relative_problem(key: str, expression: str, calibration: Calibration) -> str | None:
-    """Why ``relative: {key: expression}`` cannot be searched, or ``None``: the key must be one of the
-    parameters, and the expression a product of bench values (the bench's own, searched or known)
-    that are not relative themselves."""
-    if key not in calibration.parameters:
-        return f"{key} is not one of the parameters"
-    defaults = ph.bench_defaults()
-    for path in table.names_in(expression):
-        name = ".".join(path)
-        if len(path) != 2 or path[0] != "bench" or path[1] not in defaults:
-            return f"{name}: the expression is over bench values (bench.<name>, docs/model.md §2.2)"
-        if name == key or name in calibration.relative:
-            return f"{name}: a relative parameter's expression cannot use a relative parameter"
-    return None
-
-
 def load_calibration(path: str | Path) -> tuple[Calibration, sc.Where]:
     """Read and validate a calibration file; return it with the line of every key path.
 
@@ -279,7 +257,7 @@ def load_calibration(path: str | Path) -> tuple[Calibration, sc.Where]:
         if problem:
             found.append((("parameters", key), problem))
     for key, expression in calibration.relative.items():
-        problem = relative_problem(key, expression, calibration)
+        problem = relative_values.problem(key, expression, calibration.parameters, calibration.relative)
         if problem:
             found.append((("relative", key), problem))
     for key in calibration.choices:

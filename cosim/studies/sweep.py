@@ -49,6 +49,7 @@ from ..reports import drawing
 from ..reports.plots import import_matplotlib_meanwhile
 from ..reports.sweep_figures import METRICS, SweepFigures, bases, ok_values
 from .cluster import ClusterError, open_pool, run_batch, wait_closed
+from .relative import applied
 from .sweep_schema import Distribution, MonteCarlo, Sweep, SweepError, load_sweep, nest
 
 SWEEP_OUTPUT_DEFAULTS = {"output": {"trace": False, "plots": False}}
@@ -172,8 +173,10 @@ def expand(sweep: Sweep, where: sc.Where, source: str | Path) -> list[Run]:
         run_where = {**base_where, **sweep_lines}
         for index, point in enumerate(swept_points):
             data = sc.merge(sc.merge(base_data, SWEEP_OUTPUT_DEFAULTS), overrides)
-            data = sc.merge(data, nest(point))
-            label = f"run {index} of {base}" + (f" ({_values(point)})" if point else "")
+            # a relative key's value is a factor: the bench gets it times its expression (cosim.studies.relative)
+            bench = data.get("bench") if isinstance(data.get("bench"), dict) else {}
+            data = sc.merge(data, nest(applied(point, sweep.relative, bench)))
+            label = f"run {index} of {base}" + (f" ({_values(point, sweep.relative)})" if point else "")
             try:
                 scenario = sc.from_data(data, run_where, str(folder / base))
                 make_controller(scenario)
@@ -188,8 +191,8 @@ def expand(sweep: Sweep, where: sc.Where, source: str | Path) -> list[Run]:
     return runs
 
 
-def _values(point: dict[str, Any]) -> str:
-    return ", ".join(f"{k}={v!r}" for k, v in point.items())
+def _values(point: dict[str, Any], relative: dict[str, str]) -> str:
+    return ", ".join(f"{k}={v!r}" + (f" x {relative[k]}" if k in relative else "") for k, v in point.items())
 
 
 def plan(path: str | Path) -> tuple[Sweep, list[Run]]:

@@ -14,15 +14,21 @@ per problem. Its keys::
       count: 16
       seed: 7
       parameters:
-        bench.F_c: {uniform: [0.0, 150.0]}
+        bench.F_c: {uniform: [5.0, 150.0]}  # LuGre (the paper bench) needs F_c >= 5 N
         bench.T: {normal: {mean: 298.0, std: 5.0}}
         bench.tau_valve: {choice: [0.0, 1.5e-3]}
         sensing.L: {loguniform: [1.0e+3, 1.0e+5]}
+        bench.F_s: {uniform: [1.0, 2.0]}
+    relative:                          # swept values that are factors (cosim.studies.relative)
+      bench.F_s: bench.F_c             # F_s = factor * F_c: LuGre's [F_c, 2 F_c] (docs/model.md §9)
 
 Dotted keys name scenario keys (``controller.eps_s``, ``bench.F_c``, ``load.pid.Kp``); an unknown
 one is refused. Monte Carlo draws the bench, its sensing, the load and the noise ``seed`` only: the
-controllers are compared on the same benches, never tuned. A sweep is at most 10 000 runs
-(:data:`MAX_RUNS`); the file limits of scenario files (1 MB, aliases) hold for sweeps too.
+controllers are compared on the same benches, never tuned. ``relative`` maps a swept bench
+parameter to an expression over bench values, as a calibration's does: its grid values or its
+distribution are then the factor's, and each run's bench gets the factor times the expression
+(over the run's own values, the base's bench with the overrides, the bench's defaults). A sweep
+is at most 10 000 runs (:data:`MAX_RUNS`); the file limits of scenario files (1 MB, aliases) hold for sweeps too.
 """
 
 from __future__ import annotations
@@ -35,6 +41,7 @@ from typing import Annotated, Any
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from .. import scenario as sc
+from . import relative as relative_values
 
 #: Runs one sweep file may ask for: 10 000 runs of 60 s are days of work for a few cores, and
 #: expanding and checking them all before the first starts still takes only seconds.
@@ -104,6 +111,7 @@ class Sweep(_Strict):
     overrides: dict[str, Any] = Field(default_factory=dict, description="scenario keys set in every run")
     grid: Annotated[dict[str, Annotated[list[Any], Field(min_length=1)]], Field(min_length=1)] | None = None
     monte_carlo: MonteCarlo | None = None
+    relative: dict[str, str] = Field(default_factory=dict, description=relative_values.DESCRIPTION)
 
     @model_validator(mode="after")
     def _grid_or_monte_carlo(self) -> Sweep:
@@ -218,6 +226,10 @@ def _check_keys(sweep: Sweep, where: sc.Where, source: str) -> None:
     for key in sweep.overrides:
         if key.split(".")[0] in _SET_BY_BASE:
             found.append((("overrides", key), f"{key.split('.')[0]} is set by the base scenario"))
+    for key, expression in sweep.relative.items():
+        problem = relative_values.problem(key, expression, sweep.swept, sweep.relative, "the swept keys")
+        if problem:
+            found.append((("relative", key), problem))
     for i, base in enumerate(sweep.bases):
         if sc.find_base(Path(source), base) is None:
             path = ("base",) if isinstance(sweep.base, str) else ("base", str(i))

@@ -180,6 +180,84 @@ def test_monte_carlo_draws_are_reproducible_identical_across_bases_and_inside_bo
                                     "format": "csv"} for r in runs)
 
 
+LUGRE_SWEEP = f"""\
+name: lugre
+base: [{SWITCHING}, {TWISTING}]
+overrides:
+  duration: 0.5
+monte_carlo:
+  count: 8
+  seed: 5
+  parameters:
+    bench.F_c: {{uniform: [5.0, 150.0]}}
+    bench.F_s: {{uniform: [1.0, 2.0]}}
+    bench.sigma1: {{uniform: [0.0, 1.0]}}
+relative:
+  bench.F_s: bench.F_c
+  bench.sigma1: 2 * (bench.sigma0 * bench.M) ** 0.5
+"""
+
+
+def test_relative_keys_vary_friction_on_the_lugre_bench(tmp_path):
+    """F_c drawn over 5..150 N on the paper's LuGre bench: F_s drawn alone would leave [F_c, 2 F_c]
+    (the base's 183 N is outside it below 91.5 N); as a factor of F_c every run is a bench §9 allows."""
+    runs = sw.plan(write(tmp_path, LUGRE_SWEEP))[1]
+    assert len(runs) == 16
+    for run in runs:
+        bench, drawn = run.data["bench"], run.parameters
+        assert bench["friction_model"] == "lugre" and bench["F_c"] == drawn["bench.F_c"]
+        assert bench["F_s"] == drawn["bench.F_s"] * drawn["bench.F_c"]  # factor times the expression
+        assert bench["F_c"] <= bench["F_s"] <= 2 * bench["F_c"]
+        assert bench["sigma1"] == drawn["bench.sigma1"] * 2 * (bench["sigma0"] * 3.4) ** 0.5  # M's default
+    assert len({r.data["bench"]["F_s"] for r in runs}) == 8  # the same 8 benches for both bases
+    # without relative: the base's F_s = 183 N, refused on the first bench with F_c below 91.5 N
+    alone = write(tmp_path, LUGRE_SWEEP.split("relative:")[0].replace("    bench.F_s: {uniform: [1.0, 2.0]}\n", "")
+                  .replace("    bench.sigma1: {uniform: [0.0, 1.0]}\n", ""), "alone.yaml")
+    with pytest.raises(SweepError, match=r"bench\.F_s: must be in F_c\.\.2\*F_c"):
+        sw.plan(alone)
+
+
+def test_a_relative_factor_the_bench_refuses_names_the_run_and_the_line(tmp_path):
+    path = write(tmp_path, f"""\
+name: lugre-grid
+base: {SWITCHING}
+grid:
+  bench.F_c: [50.0, 100.0]
+  bench.F_s: [1.5, 2.5]
+relative:
+  bench.F_s: bench.F_c
+""")
+    with pytest.raises(SweepError) as exc:
+        sw.plan(path)
+    assert str(exc.value) == (f"{path}:5: bench.F_s: must be in F_c..2*F_c = 50..100 N with friction_model lugre "
+                              f"(got 125) [run 1 of {SWITCHING} (bench.F_c=50.0, bench.F_s=2.5 x bench.F_c)]")
+
+
+@pytest.mark.parametrize("entry, expect", [
+    ("bench.F_s: bench.F_c", "relative.bench.F_s: bench.F_s is not one of the swept keys"),
+    ("bench.F_c: sensing.L", "relative.bench.F_c: sensing.L: the expression is over bench values"),
+    ("bench.F_c: 2 * bench.F_c", "relative.bench.F_c: bench.F_c: a relative parameter's expression cannot use"),
+    ("bench.F_c: bench.M(", "relative.bench.F_c: not an expression"),
+    ("bench.F_c: bench.friction_model", "relative.bench.F_c: bench.friction_model: the expression is over bench"),
+    ("sensing.L: bench.M", "relative.sensing.L: relative values apply to bench values only"),
+])
+def test_bad_relative_entries_are_refused_with_file_line_and_key(tmp_path, entry, expect):
+    path = write(tmp_path, HEADER + f"grid:\n  bench.F_c: [50.0]\n  sensing.L: [1.0e+4]\nrelative:\n  {entry}\n")
+    with pytest.raises(SweepError) as exc:
+        sw.plan(path)
+    assert str(exc.value).startswith(f"{path}:7: {expect}"), str(exc.value)
+    assert "\n" not in str(exc.value)
+
+
+def test_a_sweep_file_s_every_relative_problem_is_reported_together(tmp_path):
+    path = write(tmp_path, HEADER + "grid:\n  bench.F_c: [50.0]\nrelative:\n  bench.F_s: bench.F_c\n"
+                                    "  bench.F_c: bench.M(\n")
+    with pytest.raises(SweepError) as exc:
+        sw.plan(path)
+    lines = str(exc.value).splitlines()
+    assert [line.split(": ")[1] for line in lines] == ["relative.bench.F_s", "relative.bench.F_c"], lines
+
+
 def test_run_hashes_follow_the_resolved_scenario(tmp_path):
     runs = sw.plan(grid_sweep(tmp_path, values="[0.01, 0.02, 0.01]"))[1]
     assert runs[0].hash == runs[2].hash != runs[1].hash

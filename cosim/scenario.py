@@ -249,14 +249,23 @@ def check_bench(overrides: dict[str, Any]) -> dict[str, float]:
             problems.append(((key,), problem))
         else:
             out[key] = float(NAMED[key].get(value, value) if key in NAMED else value)
-    if not problems:  # the ranges that depend on two parameters
-        merged = ph.bench_defaults() | out
-        if merged["u_db"] >= merged["u_max"]:
-            problems.append((("u_db",), f"must be below u_max = {merged['u_max']:g} V (got {merged['u_db']:g})"))
-        if abs(out.get("y_start", 0.0)) >= merged["y_stop"]:
-            problems.append((("y_start",), f"must be inside the end stops, |y_start| < y_stop = "
-                                           f"{merged['y_stop']:g} m (got {out['y_start']:g})"))
-        if out.get("friction_model") == ph.FRICTION_MODELS["lugre"] and (lugre := ph.lugre_violation(merged)):
+    # the ranges that depend on two parameters, reported with the others: each checked when the
+    # values it reads are valid (a bad one is its own problem already)
+    bad = {path[0] for path, _ in problems}
+    merged = ph.bench_defaults() | out
+
+    def valid(*names: str) -> bool:
+        return not bad.intersection(names)
+
+    if valid("u_db", "u_max") and merged["u_db"] >= merged["u_max"]:
+        problems.append((("u_db",), f"must be below u_max = {merged['u_max']:g} V (got {merged['u_db']:g})"))
+    if valid("y_start", "y_stop") and abs(out.get("y_start", 0.0)) >= merged["y_stop"]:
+        problems.append((("y_start",), f"must be inside the end stops, |y_start| < y_stop = "
+                                       f"{merged['y_stop']:g} m (got {out['y_start']:g})"))
+    if out.get("friction_model") == ph.FRICTION_MODELS["lugre"] and valid("F_c", "F_s"):
+        # sigma1's range reads sigma0 and M: with either bad, F_c and F_s are checked alone (sigma1 = 0 passes)
+        damping = valid("sigma0", "sigma1", "M")
+        if lugre := ph.lugre_violation(merged if damping else {**merged, "sigma1": 0.0}):
             problems.append(((lugre[0],), lugre[1]))
     if problems:
         raise Invalid(*problems)
@@ -842,7 +851,9 @@ def with_steps(found: list[tuple[tuple[str, ...], str]], data: Any, written: set
     file with another mistake would not say that its step does not divide its duration."""
     if not any(loc[:1] in (("duration",), ("step",)) for loc, _ in found) and isinstance(data, dict):
         duration, step = data.get("duration", 60.0), data.get("step", 2e-4)
-        if all(isinstance(x, float) and math.isfinite(x) and x > 0 for x in (duration, step)):
+        # a whole number is a duration too (`duration: 10`): strict pydantic takes an int for a float
+        if all(isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x) and x > 0
+               for x in (duration, step)):
             extra = steps_problem(duration, step, written)
             if extra is not None:
                 return [*found, extra]

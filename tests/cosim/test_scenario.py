@@ -259,6 +259,41 @@ def test_a_step_that_does_not_divide_the_duration_points_at_the_step_where_it_is
         sc.load(path)
 
 
+def test_a_file_with_several_errors_reports_every_one_the_step_and_the_bench_s_cross_checks_too(tmp_path):
+    """A whole-number duration (`duration: 10`) with a step that does not divide it, beside other
+    mistakes: once the step's problem was said only when it was the file's only one (issue 27), and
+    the bench's ranges that depend on two values only when every bench value was valid."""
+    path = write(tmp_path, "several.yaml", """\
+        name: several
+        extends: paper/switching.yaml
+        duration: 10
+        step: 3.0e-4
+        bench:
+          M: -1.0
+          F_s: 250.0
+          u_db: 12.0
+        controller:
+          k1: -5.0
+        """)
+    with pytest.raises(sc.ScenarioError) as info:
+        sc.load(path)
+    assert str(info.value).splitlines() == [
+        f"{path}:4: step: must divide the duration 10 s into whole steps (got 0.0003 s: 33333.33333 steps)",
+        f"{path}:6: bench.M: must be > 0 kg (got -1)",
+        f"{path}:7: bench.F_s: must be in F_c..2*F_c = 94.36..188.72 N with friction_model lugre (got 250)",
+        f"{path}:8: bench.u_db: must be below u_max = 10 V (got 12)",
+        f"{path}:10: controller.k1: must be > 0 (got -5.0)",
+    ]
+    # alone, each is the same line; a value that is bad on its own is not blamed twice
+    alone = write(tmp_path, "alone.yaml", "name: a\nduration: 10\nstep: 3.0e-4\n")
+    with pytest.raises(sc.ScenarioError, match=r"alone\.yaml:3: step: must divide the duration 10 s"):
+        sc.load(alone)
+    bad_f_c = write(tmp_path, "bad_f_c.yaml", "name: b\nextends: paper/switching.yaml\nbench:\n  F_c: -1.0\n")
+    with pytest.raises(sc.ScenarioError) as info:
+        sc.load(bad_f_c)
+    assert str(info.value) == f"{bad_f_c}:4: bench.F_c: must be >= 0 N (got -1)"
+
+
 def test_files_over_one_megabyte_are_refused_without_being_read(tmp_path):
     path = tmp_path / "big.yaml"
     path.write_text("name: big\ndescription: '" + "x" * 2_000_000 + "'\n")

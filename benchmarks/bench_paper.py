@@ -104,6 +104,7 @@ def child_fmpy(duration: float, timing: bool = False) -> dict:
     from cosim.execution.recorder import CHUNK, MetricSums
     from cosim.execution.run import load_reference, make_controller, position_reference
     from cosim.fmus import build_all
+    from cosim.scenario import bench_parameters
 
     s = _scenario(duration, trace=False)
     paths = build_all()
@@ -119,7 +120,7 @@ def child_fmpy(duration: float, timing: bool = False) -> dict:
     for fmu in (bench, pid):
         fmu.instantiate()
         fmu.setupExperiment(startTime=0.0)
-    for key, value in s.bench.items():
+    for key, value in bench_parameters(s.bench).items():
         if btypes[key] == "Integer":
             bench.setInteger([bvr[key]], [int(value)])
         else:

@@ -20,6 +20,7 @@ is one line of the one :class:`~cosim.scenario.ScenarioError` raised. Nothing is
 from __future__ import annotations
 
 import tempfile
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -151,9 +152,9 @@ def run(scenario: str | Path | Scenario = "paper/switching", *, out: str | Path 
     Raises :class:`ScenarioError` for a bad scenario or override; a run that fails is a
     :class:`Result` whose ``status`` says so."""
     loaded = load(scenario, **overrides)
-    result = run_scenario(loaded, out, plots=plots, keep_trace=True, figures=RUN_FIGURES)
-    if out is not None and result.status != "interrupted":
-        index_page.write(Path(out), result.metrics, loaded.controller.type)
+    result = run_scenario(loaded, out, plots=plots, keep_trace=True, figures=RUN_FIGURES, page=index_page.write)
+    if result.page_error:
+        warnings.warn(f"{Path(out) / index_page.NAME}: {result.page_error}", stacklevel=2)
     return Result(result)
 
 

@@ -202,7 +202,7 @@ def _summary(result) -> str:
                                                       if beside is not None else "")).rstrip())
     if result.out_dir is not None:
         figures = [f for f in m.get("files", []) if f.endswith((".png", ".svg", ".pdf"))]
-        page = " and index.html" if (result.out_dir / index_page.NAME).is_file() else ""
+        page = f" and {index_page.NAME}" if index_page.NAME in m.get("files", []) else ""
         lines.append(f"  results in {result.out_dir}/" + (f": {len(figures)} figures{page}" if figures else ""))
     return "\n".join(lines)
 
@@ -282,10 +282,12 @@ def cmd_run(args: argparse.Namespace) -> int:
     update, close = _progress(scenario.n_steps, scenario.name)
     try:
         with _output_errors():
-            result = run_scenario(scenario, out, progress=update, keep_trace=False, figures=RUN_FIGURES)
+            result = run_scenario(scenario, out, progress=update, keep_trace=False, figures=RUN_FIGURES,
+                                  page=index_page.write)
     finally:
         close()
-    _write_index(result, out)
+    if result.page_error:  # a disk that cannot take the page is a warning: the run stands
+        print(f"cosim: {out / index_page.NAME}: {result.page_error}", file=sys.stderr)
     print(_summary(result))
     _print_warnings(result)
     if not result.ok:
@@ -294,16 +296,6 @@ def cmd_run(args: argparse.Namespace) -> int:
     if "plot_error" in result.metrics:
         print(f"cosim: {scenario.name}: the figures failed: {result.metrics['plot_error']}", file=sys.stderr)
     return EXIT_OK
-
-
-def _write_index(result, out: Path) -> None:
-    """The run folder's index.html (cosim.reports.index_page); a disk that cannot take it is a warning."""
-    if result.status == "interrupted":
-        return
-    try:
-        index_page.write(out, result.metrics, result.scenario.controller.type)
-    except OSError as exc:
-        print(f"cosim: {out / index_page.NAME}: not written: {exc.strerror or exc}", file=sys.stderr)
 
 
 def cmd_table(args: argparse.Namespace) -> int:

@@ -186,8 +186,9 @@ BENCH_PARAMETERS = tuple(v for v in bench_model.variables() if v.causality == "p
 BENCH_PARAMETER_NAMES = tuple(v.name for v in BENCH_PARAMETERS)
 BENCH_ROWS = {v.name: v for v in BENCH_PARAMETERS}
 
-#: The bench's Integer parameters that a scenario may give by name.
+#: The bench's Integer parameters that a scenario may give by name, and their names by code.
 NAMED = {"flow_model": ph.FLOW_MODELS, "friction_model": ph.FRICTION_MODELS}
+NAME_OF = {key: {code: name for name, code in named.items()} for key, named in NAMED.items()}
 #: A chamber is filled from the supply and vented to the atmosphere: it cannot start outside
 #: [p_atm, p_s]. A start speed beyond the paper's operating domain |v| <= 1 m/s would leave the
 #: domain at the first step, so it is refused too, though the model holds up to higher speeds.
@@ -270,6 +271,12 @@ def check_bench(overrides: dict[str, Any]) -> dict[str, float]:
     if problems:
         raise Invalid(*problems)
     return out
+
+
+def bench_parameters(bench: Mapping[str, Any]) -> dict[str, float]:
+    """A scenario's ``bench`` as the bench FMU takes it (docs/model.md §3): every value a number,
+    ``flow_model`` and ``friction_model`` their Integer codes (``iso6358`` 1, ``lugre`` 1)."""
+    return {key: float(NAMED[key][v] if key in NAMED and isinstance(v, str) else v) for key, v in bench.items()}
 
 
 def _bench_json_schema() -> dict[str, Any]:
@@ -433,8 +440,10 @@ class Scenario(Strict):
 
     @field_validator("bench")
     @classmethod
-    def _bench(cls, value: dict[str, Any]) -> dict[str, float]:
-        return check_bench(value)
+    def _bench(cls, value: dict[str, Any]) -> dict[str, float | str]:
+        # the models by name (flow_model: iso6358), as a file writes them and as scenario.bench
+        # shows them; the FMU takes their Integer codes, bench_parameters(scenario.bench)
+        return {key: NAME_OF[key][int(v)] if key in NAMED else v for key, v in check_bench(value).items()}
 
     @model_validator(mode="after")
     def _steps(self, info: ValidationInfo) -> Scenario:
@@ -493,9 +502,6 @@ class Scenario(Strict):
             for key in (*PAPER_GAINS, *LAW_KEYS):
                 if ctrl.get(key) is None:
                     ctrl.pop(key, None)
-        for key, named in NAMED.items():
-            if key in data["bench"]:
-                data["bench"][key] = {v: k for k, v in named.items()}[int(data["bench"][key])]
         return data
 
     def to_yaml(self) -> str:

@@ -59,7 +59,7 @@ def make_trace(out: Path, duration: float = DURATION, step: float = STEP, seed: 
                           outputs=("y", "v", "p_P", "p_N", "p_P_load", "p_N_load"))
     n_rest = round(REST / step)
     at_rest = np.empty((n_rest + 1, len(rest.outputs)))
-    rest.setup(0.0, scenario.bench)
+    rest.setup(0.0, sc.bench_parameters(scenario.bench))
     try:
         at_rest[0] = rest.get_outputs()
         for k in range(n_rest):  # both valves at 0 V: only the leakage flows

@@ -48,7 +48,7 @@ from controller.factory import make_controller as controller_from_config
 from fmu_plant import physics
 
 from ..fmus import build_all
-from ..scenario import Scenario, ScenarioError
+from ..scenario import Scenario, ScenarioError, bench_parameters
 from .folder import (
     LOCK_NAME,
     RESERVE_BYTES,
@@ -85,6 +85,8 @@ class RunResult:
     #: the signal that interrupted the run (SIGINT, SIGTERM), if one did
     signal: int | None = None
     figures: Any = None  #: the reduced data the figures were drawn from (what :meth:`Figures.prepare` gave)
+    #: why the folder's page (``index.html``) could not be written (a full disk), if it could not
+    page_error: str | None = None
 
     @property
     def ok(self) -> bool:
@@ -208,6 +210,11 @@ class Figures(Protocol):
         """This run draws none (a drawing process waiting for them may stop)."""
 
 
+#: What writes a run folder's page (the project's is :func:`cosim.reports.index_page.write`) from the
+#: run's final metrics and its law's name, into the folder given; returns the file it wrote.
+Page = Callable[[Path, dict[str, Any], str], Path]
+
+
 @dataclass
 class Wiring:
     """A scenario's system, wired (:func:`wire`): the master, the reference, the trace's columns
@@ -227,7 +234,7 @@ def wire(scenario: Scenario, slaves: tuple[Slave, Slave | None] | None = None,
     master, y_ref, columns = build_master(scenario, bench, pid, controller)
     master.timing = timing
     master.on_out_of_domain = scenario.master.on_out_of_domain
-    parameters = {bench.name: dict(scenario.bench)}
+    parameters = {bench.name: bench_parameters(scenario.bench)}
     if pid is not None:
         parameters[pid.name] = dict(scenario.load.pid)
     return Wiring(master, y_ref, columns, parameters)
@@ -244,6 +251,7 @@ def run_scenario(
     keep_trace: bool = True,
     timing: bool = False,
     figures: Figures | None = None,
+    page: Page | None = None,
 ) -> RunResult:
     """Run ``scenario``; write its results into ``out_dir`` when given (see the module doc).
 
@@ -255,6 +263,10 @@ def run_scenario(
 
     ``figures``: the drawer of the run's figures (:class:`Figures`), drawn into ``out_dir`` when
     ``plots`` (by default the scenario's ``output.plots``) says so; without one, none are drawn.
+    ``page``: the writer of the folder's page (:data:`Page`, ``index.html``), written after the
+    figures from the final metrics, one of the run's files (``metrics.json`` lists it and the next
+    run into the folder removes it); none for a run interrupted. A page that cannot be written (a
+    full disk) leaves the run as it is: ``RunResult.page_error`` says why.
 
     ``timing``: sum the time spent in each part (the compiled controller and each FMU, timed by
     the C kernel, then the recorder and the trace writer) into ``metrics["timings_s"]``; the clock
@@ -270,11 +282,11 @@ def run_scenario(
         folder = stack.enter_context(RunFolder(out)) if out is not None else None
         return _run(scenario, folder, stop, wire(scenario, slaves, controller, timing), progress=progress,
                     draw=(plots if plots is not None else scenario.output.plots), keep_trace=keep_trace,
-                    timing=timing, figures=figures)
+                    timing=timing, figures=figures, page=page)
 
 
 def _run(scenario: Scenario, folder: RunFolder | None, stop: StopSignals, wiring: Wiring, *, progress, draw: bool,
-         keep_trace: bool, timing: bool, figures: Figures | None) -> RunResult:
+         keep_trace: bool, timing: bool, figures: Figures | None, page: Page | None = None) -> RunResult:
     data = None
     if figures is not None:
         if draw and folder is not None:
@@ -295,7 +307,19 @@ def _run(scenario: Scenario, folder: RunFolder | None, stop: StopSignals, wiring
         _finish(result, folder)
         if data is not None and result.status != "interrupted" and not trace_failed:
             _draw(result, folder, stop, figures)
+        if page is not None and result.status != "interrupted":
+            _page(result, folder, page)
     return result
+
+
+def _page(result: RunResult, folder: RunFolder, page: Page) -> None:
+    """The folder's page written from the final metrics, then ``metrics.json`` again, listing it."""
+    try:
+        folder.add([page(folder.path, result.metrics, result.scenario.controller.type)])
+    except OSError as exc:  # the run and its files stand without their page
+        result.page_error = f"not written: {exc.strerror or exc}"
+        return
+    _finish(result, folder)
 
 
 def _start(scenario: Scenario, folder: RunFolder | None, wiring: Wiring, keep_trace: bool,
@@ -456,7 +480,7 @@ def theorem_bounds(result: RunResult, t_from: float = 1.0):
     s = result.scenario
     ref = position_reference(s)[:, : result.trace["time"].size]
     trace = {**result.trace, "t": result.trace["time"], "dy_ref": ref[1], "ddy_ref": ref[2], "dddy_ref": ref[3]}
-    params = {**physics.bench_defaults(), "flow_model": physics.FLOW_MODELS["iso6358"], **s.bench}
+    params = {**physics.bench_defaults(), "flow_model": physics.FLOW_MODELS["iso6358"], **bench_parameters(s.bench)}
     params["flow_model"] = int(params["flow_model"])
     c = {**EPS_DEFAULTS["switching"], **s.resolved()["controller"]}
     est = theorem.estimate_bounds(trace, params, lam=c["lam"], k1=c["k1"], k2=c["k2"], t_from=t_from)

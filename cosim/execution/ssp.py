@@ -54,7 +54,7 @@ from controller.fmus import MEASURED, NOMINAL_KEYS, REFERENCE
 from controller.laws import Continuous
 
 from ..fmus import build_all
-from ..scenario import Scenario
+from ..scenario import Scenario, bench_parameters
 from .folder import RunFolder
 from .master import Interrupted, Master
 from .recorder import MetricSums, TraceError, TraceWriter
@@ -128,7 +128,7 @@ def scenario_components(scenario: Scenario, fmus: dict[str, Path]) -> tuple[list
                      "F_offset": load.offset}
     elif load.kind == "constant":
         reference = {"F_amplitude": 0.0, "F_frequency": 0.0, "F_phase": 0.0, "F_offset": load.offset}
-    bench = {k: (int(v) if k == "flow_model" else v) for k, v in scenario.bench.items()}
+    bench = {k: (int(v) if k == "flow_model" else v) for k, v in bench_parameters(scenario.bench).items()}
     components = [Component("controller", fmus["SlidingModeController"], controller_parameters(scenario))]
     connections = [("bench", n, "controller", n) for n in MEASURED]
     connections += [("reference", n, "controller", n) for n in REFERENCE]

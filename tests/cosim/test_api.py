@@ -209,6 +209,17 @@ def test_a_run_folder_has_an_index_page_of_its_figures_and_metrics(tmp_path):
     assert f"{metrics['energy']:.4g}" in html and "paper-switching: ok" in html
     assert "7 figures and index.html" in proc.stdout
     assert "paper's Table I" not in proc.stdout  # a 0.4 s run is not compared with the 60 s table
+    # metrics.json lists every file of the folder, the page too (issue 27: it was missing), so that
+    # the next run into the folder removes it with the rest: an interrupted run leaves no stale page
+    assert metrics["files"][-1] == "index.html"
+    assert sorted(metrics["files"]) == sorted(p.name for p in out.iterdir() if not p.name.startswith("."))
+
+
+def test_the_api_s_run_lists_its_page_in_metrics_json(tmp_path):
+    result = cosim.run("paper/switching", out=tmp_path / "api", duration=0.2, plots=False)
+    listed = json.loads((tmp_path / "api" / "metrics.json").read_text())["files"]
+    assert listed == result.metrics["files"] == ["trace.csv", "scenario.yaml", "metrics.json", "index.html"]
+    assert (tmp_path / "api" / "index.html").is_file()
 
 
 def test_the_documented_calibration_commands_work_from_any_folder(tmp_path):

@@ -152,7 +152,7 @@ def test_the_kernel_calls_the_compiled_controller_unless_told_not_to(compiled):
     bench, pid = default_slaves(s)
     master, _, _ = build_master(s, bench, pid, make_controller(s))
     master.timing = True
-    assert master.run(s.n_steps, {bench.name: dict(s.bench), pid.name: dict(s.load.pid)}) == s.n_steps
+    assert master.run(s.n_steps, {bench.name: sc.bench_parameters(s.bench), pid.name: dict(s.load.pid)}) == s.n_steps
     # the kernel times the parts it calls: the controller only when it is the compiled twin
     expected = {"controller", "load_pid", "bench"} if compiled else {"load_pid", "bench"}
     assert set(master.timings) == expected

@@ -406,8 +406,25 @@ def test_the_docs_user_controller_example_runs_as_written(tmp_path):
 def test_a_lugre_bench_is_accepted_by_name_and_resolves_to_its_name(tmp_path):
     body = "name: x\nbench:\n  friction_model: lugre\n  F_c: 50\n  F_s: 100\n  sigma0: 1.0e+7\n  v_st: 0.05\n"
     s = sc.load(write(tmp_path, "lugre.yaml", body))
-    assert s.bench["friction_model"] == 1
+    assert s.bench["friction_model"] == "lugre" and sc.bench_parameters(s.bench)["friction_model"] == 1.0
     assert s.resolved()["bench"]["friction_model"] == "lugre"
     # the LuGre ranges bind only the LuGre model: a tanh bench keeps F_c = 0
     assert sc.load(write(tmp_path, "tanh.yaml", "name: x\nbench:\n  friction_model: tanh\n")).bench == {
-        "friction_model": 0}
+        "friction_model": "tanh"}
+
+
+def test_the_bench_shows_its_models_by_name_and_the_fmu_gets_their_codes(tmp_path):
+    """scenario.bench (a notebook's view of the scenario, repr included) said flow_model 1.0 and
+    friction_model 1.0 where the file said iso6358 and lugre (issue 27); a code in the file is shown
+    by its name too. The FMU's Integer parameters take the codes (docs/model.md §3)."""
+    s = sc.load("paper/switching")
+    assert s.bench["flow_model"] == "iso6358" and s.bench["friction_model"] == "lugre"
+    assert "'flow_model': 'iso6358'" in repr(s) and "'friction_model': 'lugre'" in repr(s)
+    fmu = sc.bench_parameters(s.bench)
+    assert fmu["flow_model"] == 1.0 and fmu["friction_model"] == 1.0 and fmu["F_c"] == s.bench["F_c"]
+    assert all(isinstance(v, float) for v in fmu.values())
+    coded = sc.load(write(tmp_path, "coded.yaml", "name: c\nbench:\n  flow_model: 0\n  friction_model: 0\n"))
+    assert coded.bench == {"flow_model": "polynomial", "friction_model": "tanh"}
+    assert sc.bench_parameters(coded.bench) == {"flow_model": 0.0, "friction_model": 0.0}
+    again = s.model_copy(update={"bench": {"friction_model": "tanh"}})  # merged, validated, by name again
+    assert again.bench["friction_model"] == "tanh" and again.bench["flow_model"] == "iso6358"

@@ -197,6 +197,8 @@ def _summary(result) -> str:
                              ("std_u", "Std(u)", " V"), ("mean_alpha", "Mean(alpha)", "")):
         value = m.get(key)
         shown = f"{'-' if value is None else f'{value:.4g}'}{unit}"
+        if key == "mean_alpha" and value is not None:  # a law's own alpha said as such, not a result
+            shown = table.alpha_text(law, value, shown)
         beside = paper.get(key) if paper else None
         lines.append((f"  {label:<12} {shown:<14}" + (f" (paper's Table I, {law}: {beside:.4g}{unit})"
                                                       if beside is not None else "")).rstrip())

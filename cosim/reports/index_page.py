@@ -9,7 +9,7 @@ from pathlib import Path
 from typing import Any
 
 from ..execution.files import atomic_write
-from .table import METRICS, PAPER_TABLE
+from .table import METRICS, PAPER_TABLE, alpha_text
 
 NAME = "index.html"
 #: The figures in the order the page shows them, with what each is (the paper's figure numbers).
@@ -35,11 +35,16 @@ def _number(value: Any) -> str:
     return "-" if not isinstance(value, int | float) else f"{value:.4g}"
 
 
+def _shown(label: str, value: Any, law: str | None) -> str:
+    """This run's value in the table: Mean(alpha) of a law that fixes alpha says so (``0 (fixed)``)."""
+    return alpha_text(law, value, _number(value)) if label == dict(METRICS)["mean_alpha"] else _number(value)
+
+
 def page(metrics: dict[str, Any], law: str | None, files: list[str]) -> str:
     """The HTML of a run's page: ``files`` are the names of the figures in the folder."""
     name = escape(str(metrics.get("scenario", "run")))
     status = escape(str(metrics.get("status")))
-    rows = "".join(f"<tr><td>{escape(label)}</td><td>{_number(value)}</td><td>{_number(paper)}</td></tr>"
+    rows = "".join(f"<tr><td>{escape(label)}</td><td>{_shown(label, value, law)}</td><td>{_number(paper)}</td></tr>"
                    for label, value, paper in paper_row(metrics, law))
     shown = sorted((f for f in files if Path(f).stem in CAPTIONS), key=lambda f: list(CAPTIONS).index(Path(f).stem))
     figures = "".join(f'<figure><img src="{escape(f)}" alt="{escape(CAPTIONS[Path(f).stem])}">'

@@ -26,6 +26,10 @@ PAPER_TABLE: dict[str, dict[str, float | None]] = {
     "continuous": {"energy": 137.16, "mean_abs_error": 4.83e-4, "std_u": 1.51, "mean_alpha": 0.38},
 }
 LAWS = ("switching", "twisting", "linear", "continuous")
+#: The laws whose exponent is fixed (docs/model.md §4): alpha = 0 is the twisting algorithm, alpha = 1
+#: the linear one. Their Mean(alpha) is that value by construction, not a result: Table I has none
+#: ("-"), and the simulation's is shown with the word (:func:`alpha_text`).
+FIXED_ALPHA = {"twisting": 0.0, "linear": 1.0}
 METRICS = (("energy", "Energy"), ("mean_abs_error", "Mean(|e_y|) (m)"), ("std_u", "Std(u) (V)"),
            ("mean_alpha", "Mean(alpha)"))
 #: The phase whose rows the table shows, with its label (docs/model.md §9).
@@ -185,23 +189,32 @@ def motion_acceptance(m: Mapping[str, Mapping[str, Any]]) -> list[Band]:
     return [rule.band(m) for rule in MOTION_BANDS]
 
 
-def _fmt(value: Any, key: str) -> str:
+def alpha_text(law: str | None, value: Any, number: str) -> str:
+    """``number``, the text of a run's Mean(alpha), with ``(fixed)`` when ``law`` fixes alpha at
+    that value (:data:`FIXED_ALPHA`): ``0 (fixed)`` for twisting, ``1 (fixed)`` for linear."""
+    fixed = FIXED_ALPHA.get(law or "")
+    return f"{number} (fixed)" if fixed is not None and value == fixed else number
+
+
+def _fmt(value: Any, key: str, law: str | None = None) -> str:
     if value is None:
         return "-"
     if key == "mean_abs_error":
         return f"{value:.3g}"
+    if key == "mean_alpha":
+        return alpha_text(law, value, f"{value:.4g}")
     return f"{value:.4g}" if key != "energy" else f"{value:.2f}"
 
 
 def table_rows(m: Mapping[str, Mapping[str, Any]]) -> list[list[str]]:
     rows = [["metric", *[f"{law} (sim)" for law in LAWS], *[f"{law} (paper)" for law in LAWS]]]
     for key, label in METRICS:
-        rows.append([label, *[_fmt(m[law].get(key), key) for law in LAWS],
+        rows.append([label, *[_fmt(m[law].get(key), key, law) for law in LAWS],
                      *[_fmt(PAPER_TABLE[law][key], key) for law in LAWS]])
     moving = motion(m)
     if moving is not None:
         for key, label in METRICS:
-            rows.append([f"{label}, {MOTION[1]}", *[_fmt(moving[law].get(key), key) for law in LAWS],
+            rows.append([f"{label}, {MOTION[1]}", *[_fmt(moving[law].get(key), key, law) for law in LAWS],
                          *["-" for _ in LAWS]])
     return rows
 

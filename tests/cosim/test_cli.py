@@ -92,6 +92,26 @@ def test_list_into_a_closed_pipe_exits_quietly():
     assert "Traceback" not in proc.stderr and "BrokenPipe" not in proc.stderr
 
 
+@pytest.mark.parametrize("law, fixed", [("twisting", "0 (fixed)"), ("linear", "1 (fixed)"), ("switching", None)])
+def test_a_run_of_a_law_that_fixes_alpha_says_so(tmp_path, capsys, law, fixed):
+    """`cosim run` printed Mean(alpha) 0 for a twisting run as if it were a result (issue 27); Table I
+    has none for twisting and linear, whose alpha is fixed: the run's, its page's and the table's
+    value says fixed."""
+    from cosim.reports import table
+
+    assert cli.main(["run", f"paper/{law}", "--duration", "0.2", "--out", str(tmp_path / law)]) == 0
+    line = next(x for x in capsys.readouterr().out.splitlines() if "Mean(alpha)" in x)
+    page = (tmp_path / law / "index.html").read_text(encoding="utf-8")
+    if fixed is None:  # the switching law's alpha is a result: a number, no word
+        assert "fixed" not in line and "(fixed)" not in page
+    else:
+        assert line.split() == ["Mean(alpha)", *fixed.split()], line
+        assert f"<tr><td>Mean(alpha)</td><td>{fixed}</td><td>-</td></tr>" in page
+    m = {name: dict(values) for name, values in table.PAPER_TABLE.items()}
+    m["twisting"]["mean_alpha"], m["linear"]["mean_alpha"] = 0.0, 1.0
+    assert "| Mean(alpha) | 0.67 | 0 (fixed) | 1 (fixed) | 0.38 | 0.67 | - | - | 0.38 |" in table.markdown(m)
+
+
 def test_table_markdown_escapes_pipes_and_shows_savings_in_percent():
     from cosim.reports import table
 

@@ -90,7 +90,7 @@ def test_table_shows_the_rows_and_bands_in_motion() -> None:
     assert "in motion" not in table.markdown(m) and table.motion_acceptance(m) == []
     text = table.markdown(_with_phases(m))
     assert "| Energy, in motion | 90.00 | 100.00 | 10.00 | 80.00 | - | - | - | - |" in text
-    assert "| Mean(alpha), in motion | 0.5 | 0 | 1 | 0.3 | - | - | - | - |" in text
+    assert "| Mean(alpha), in motion | 0.5 | 0 (fixed) | 1 (fixed) | 0.3 | - | - | - | - |" in text
     bands = {b.name: b for b in table.motion_acceptance(_with_phases(m))}
     assert bands["Mean(alpha) switching in motion"].holds
     assert not bands["Energy switching / twisting in motion"].holds  # 0.9 > 0.85

@@ -72,8 +72,9 @@ FMU every 0.2 ms while a PID FMU drives the load actuator.
 
 Start with `cosim run` (the paper's switching run, results in results/paper-switching/), then
 `cosim table` (the paper's Table I from simulation). Scenarios are YAML files: `cosim list`
-shows the shipped ones and the sweeps, `cosim schema` prints their JSON schema, `cosim validate`
-checks a scenario, a sweep or an FMU without running anything.
+shows the shipped ones, the sweeps and the calibrations by their names (taken from any folder),
+`cosim schema` prints their JSON schema, `cosim validate` checks a scenario, a sweep, a
+calibration or an FMU without running anything.
 """
 
 
@@ -421,6 +422,11 @@ def cmd_validate(args: argparse.Namespace) -> int:
     from fmpy.validation import validate_fmu
 
     path = Path(args.file)
+    if path.suffix != ".fmu" and not path.exists():  # a shipped file's name, as `cosim run` takes it
+        try:
+            path = sc.find(args.file)
+        except sc.ScenarioError as exc:
+            raise CliError(f"cosim validate: {exc}") from None
     if not path.exists():
         raise CliError(f"cosim validate: {path}: no such file")
     if path.suffix in (".yaml", ".yml"):
@@ -643,7 +649,7 @@ def parser() -> argparse.ArgumentParser:
                                    "or an FMU's model description (with FMPy), without running anything.")
     v.add_argument("file", help="a scenario, sweep or calibration .yaml, or an .fmu")
     v.set_defaults(func=cmd_validate)
-    sub.add_parser("list", help="list the shipped scenarios and sweeps").set_defaults(func=cmd_list)
+    sub.add_parser("list", help="list the shipped scenarios, sweeps and calibrations").set_defaults(func=cmd_list)
     s = sub.add_parser("schema", help="print the JSON schema of scenario (or sweep) files")
     s.add_argument("kind", nargs="?", choices=("scenario", "sweep"), default="scenario",
                    help="which files (default: scenario)")

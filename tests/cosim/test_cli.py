@@ -70,6 +70,19 @@ def test_build_fmu_and_validate_commands(capsys):
         assert capsys.readouterr().out.strip().endswith("0 problem(s)")
 
 
+def test_validate_takes_the_shipped_names_from_any_folder(tmp_path, capsys, monkeypatch):
+    """`cosim list` says each shipped file runs by its name from any folder; `cosim validate
+    paper/switching.yaml` said "no such file" outside the checkout (issue 27, a new user's pass)."""
+    monkeypatch.chdir(tmp_path)
+    for name, kind in (("paper/switching.yaml", "scenario"), ("paper/twisting", "scenario"),
+                       ("sweeps/eps-bands.yaml", "sweep"), ("calibration/synthetic", "calibration")):
+        assert cli.main(["validate", name]) == 0, name
+        out = capsys.readouterr().out
+        assert f"a valid {kind}" in out and str(sc.SCENARIO_ROOT) in out, out
+    assert cli.main(["validate", "paper/no-such"]) == 2
+    assert capsys.readouterr().err.startswith("cosim validate: paper/no-such: no such scenario file (looked for")
+
+
 def test_validate_reports_a_broken_fmu(tmp_path, capsys):
     broken = tmp_path / "broken.fmu"
     broken.write_bytes(b"not a zip")

@@ -881,10 +881,13 @@ def from_data(data: dict[str, Any], where: Where | None = None, source: str = "<
 def find(name: str | Path) -> Path:
     """The file ``name`` means: a path (absolute, or from the current folder), else a shipped
     file's name as ``extends:`` finds it (``paper/switching`` or ``paper/switching.yaml``, under
-    ``scenarios/``; sweeps and calibrations too: ``sweeps/eps-bands``), from any folder. Refused in
-    one line, naming where it looked."""
+    ``scenarios/``; sweeps and calibrations too: ``sweeps/eps-bands``), from any folder, also as
+    the docs write it from the checkout (``scenarios/sweeps/eps-bands.yaml``). Refused in one line,
+    naming where it looked."""
     path = Path(name)
     tried = [path] if path.is_absolute() else [path, SCENARIO_ROOT / path]
+    if not path.is_absolute() and path.parts[:1] == (SCENARIO_ROOT.name,):  # as the docs write it, from the checkout
+        tried.append(SCENARIO_ROOT.joinpath(*path.parts[1:]))
     for candidate in tried:
         for file in (candidate, candidate.with_name(candidate.name + ".yaml")):
             if file.is_file():
@@ -892,6 +895,18 @@ def find(name: str | Path) -> Path:
     looked = " and ".join(str(t) for t in tried)
     raise ScenarioError(f"{name}: no such scenario file (looked for {looked}, with and without .yaml; "
                         "`cosim list` shows the shipped ones)")
+
+
+def found_or_as_given(path: Path) -> Path:
+    """``path`` if it exists, else the shipped file it names (:func:`find`), else ``path`` as given:
+    the readers of sweep and calibration files take the commands' names too, and word a missing
+    file their own way."""
+    if path.exists():
+        return path
+    try:
+        return find(path)
+    except ScenarioError:
+        return path
 
 
 def parse_sets(items: Sequence[str], option: str = "--set") -> dict[str, Any]:

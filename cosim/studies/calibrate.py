@@ -568,7 +568,7 @@ def run_calibration(
     as for :func:`cosim.studies.sweep.run_sweep`: on a :func:`~cosim.studies.cluster.open_pool`, the
     workers sharing nothing with this process but Dask.
     """
-    path = Path(path)
+    path = sc.found_or_as_given(Path(path))  # a path, or a shipped calibration's name
     cal, _ = load_calibration(path)
     columns = checked_trace(cal, path.parent / cal.trace) if cal.trace is not None else None
     out = Path(out_dir) if out_dir is not None else Path("results") / "calibrations" / cal.name

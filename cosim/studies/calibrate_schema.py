@@ -247,7 +247,7 @@ def load_calibration(path: str | Path) -> tuple[Calibration, sc.Where]:
     """Read and validate a calibration file; return it with the line of every key path.
 
     Raises :class:`CalibrationError` with every problem found, one ``file:line: key: reason`` each."""
-    path = Path(path)
+    path = sc.found_or_as_given(Path(path))  # a path, or a shipped file's name (cosim.scenario.find)
     source = str(path)
     calibration, where = sc.load_model(path, "calibration", Calibration, CalibrationError)
     found: list[tuple[tuple[str, ...], str]] = []

@@ -196,7 +196,8 @@ def _values(point: dict[str, Any], relative: dict[str, str]) -> str:
 
 
 def plan(path: str | Path) -> tuple[Sweep, list[Run]]:
-    """Read, validate and expand a sweep file without running anything."""
+    """Read, validate and expand a sweep file (a path, or a shipped one's name) without running anything."""
+    path = sc.found_or_as_given(Path(path))
     sweep, where = load_sweep(path)
     return sweep, expand(sweep, where, path)
 

@@ -241,7 +241,7 @@ def _check_keys(sweep: Sweep, where: sc.Where, source: str) -> None:
 
 def load_sweep(path: str | Path) -> tuple[Sweep, sc.Where]:
     """Read and validate a sweep file; return it with the line of every key path."""
-    path = Path(path)
+    path = sc.found_or_as_given(Path(path))  # a path, or a shipped file's name (cosim.scenario.find)
     source = str(path)
     sweep, where = sc.load_model(path, "sweep", Sweep, SweepError)
     _check_keys(sweep, where, source)

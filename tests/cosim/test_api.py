@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 import cosim
+from cosim import cli
 from cosim import scenario as sc
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -138,6 +139,28 @@ def test_shipped_names_are_found_from_any_folder(monkeypatch, tmp_path):
     local.write_text("name: mine\nextends: paper/switching.yaml\nduration: 0.2\n")
     assert sc.find("paper/switching") == Path("paper/switching.yaml")
     assert cosim.load("paper/switching").name == "mine"
+
+
+@pytest.mark.parametrize("written", ["scenarios/sweeps/robustness.yaml", "scenarios/paper/switching",
+                                     "scenarios/calibration/paper-fidelity.yaml"])
+def test_the_docs_paths_from_the_checkout_work_from_any_folder(monkeypatch, tmp_path, capsys, written):
+    """docs/sweeps.md, docs/reproduction.md and the README write `cosim sweep
+    scenarios/sweeps/robustness.yaml`: run from a folder outside the checkout (a new user's pass,
+    issue 27) it was no such file."""
+    monkeypatch.chdir(tmp_path)
+    assert sc.find(written) == sc.SCENARIO_ROOT / Path(written).relative_to("scenarios").with_suffix(".yaml")
+    assert cli.main(["validate", written]) == 0, capsys.readouterr().err
+
+
+def test_the_python_sweep_and_calibration_readers_take_the_names_too(monkeypatch, tmp_path):
+    """docs/sweeps.md's `plan("scenarios/sweeps/eps-bands.yaml")`, from a folder outside the checkout."""
+    from cosim.studies.calibrate_schema import load_calibration
+    from cosim.studies.sweep import plan
+
+    monkeypatch.chdir(tmp_path)
+    assert len(plan("scenarios/sweeps/eps-bands.yaml")[1]) == 16
+    assert len(plan("sweeps/robustness")[1]) == 64
+    assert load_calibration("calibration/synthetic")[0].name == "synthetic"
 
 
 def test_import_cosim_loads_nothing_heavy():

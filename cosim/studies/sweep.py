@@ -45,7 +45,7 @@ from ..execution.files import atomic_write
 from ..execution.folder import RunFolder
 from ..execution.run import TRACE_FILES, OutputError, make_controller
 from ..fmus import build_all
-from ..reports import drawing
+from ..reports import drawing, table
 from ..reports.plots import import_matplotlib_meanwhile
 from ..reports.sweep_figures import METRICS, SweepFigures, bases, ok_values
 from .cluster import ClusterError, open_pool, run_batch, wait_closed
@@ -84,6 +84,8 @@ class SweepResult:
     #: why no worker of the cluster could run the bench (its runs failed with that reason)
     unable: str | None = None
     files: list[Path] = field(default_factory=list)
+    #: each base's controller type (a paper law's name, or module:Class), as the summary words alpha
+    laws: dict[str, str] = field(default_factory=dict)
 
     @property
     def ok(self) -> int:
@@ -360,7 +362,8 @@ def run_sweep(
         finally:
             bar.close()
             result = SweepResult(sweep, table_rows(sweep, runs, results), out, len(results) - skipped, skipped,
-                                 time.perf_counter() - wall0, workers, unable=unable)
+                                 time.perf_counter() - wall0, workers, unable=unable,
+                                 laws=_laws(runs))
             try:
                 out.mkdir(parents=True, exist_ok=True)
                 table_before = previous_text(out / "sweep.csv")
@@ -426,6 +429,18 @@ def medians(rows: list[dict[str, Any]]) -> dict[str, dict[str, float | None]]:
                    for key in METRICS} for name in bases(rows)}
 
 
+def _laws(runs: Iterable[Run]) -> dict[str, str]:
+    """Each base's controller type, for the bases whose runs all have one (a grid may vary it)."""
+    seen: dict[str, set[str]] = {}
+    for run in runs:
+        seen.setdefault(run.base, set()).add(run.data["controller"]["type"])
+    return {base: next(iter(types)) for base, types in seen.items() if len(types) == 1}
+
+
+def _cell(key: str, value: float, law: str | None) -> str:
+    return table.alpha_text(law, value, f"{value:.4g}") if key == "mean_alpha" else f"{value:.4g}"
+
+
 def summary(result: SweepResult) -> str:
     """The text ``cosim sweep`` prints at the end: counts, per-base medians, failures, files."""
     total = len(result.rows)
@@ -438,7 +453,9 @@ def summary(result: SweepResult) -> str:
     for name, values in medians(result.rows).items():
         n = sum(r["base"] == name for r in result.rows)
         ok = sum(r["base"] == name and r["status"] == "ok" for r in result.rows)
-        cells = "".join(f"{'-' if v is None else f'{v:.4g}':>16}" for v in values.values())
+        # a base whose law fixes alpha says so, as cosim run does (0 (fixed) for twisting)
+        cells = "".join(f"{'-' if v is None else _cell(key, v, result.laws.get(name)):>16}"
+                        for key, v in values.items())
         lines.append(f"  {name:<22}{cells}{f'{ok}/{n}':>10}")
     failed = [r for r in result.rows if r["status"] != "ok"]
     for row in failed[:5]:

@@ -309,6 +309,23 @@ def test_the_client_writes_a_worker_s_files_as_they_came_and_makes_only_the_miss
 
 
 @pytest.mark.fmu
+def test_the_summary_says_a_twisting_base_s_alpha_is_fixed(tmp_path):
+    """The sweep's summary printed mean_alpha 0 for a twisting base as if it were a result (issue 27)."""
+    path = write(tmp_path, f"""\
+name: laws
+base: [{SWITCHING}, {TWISTING}]
+overrides:
+  duration: 0.2
+grid:
+  controller.k1: [2500.0]
+""")
+    result = sw.run_sweep(path, tmp_path / "out", in_process=True, progress=False)
+    rows = {line.split()[0]: line.split() for line in sw.summary(result).splitlines()[2:4]}
+    assert rows["paper-twisting"][4:6] == ["0", "(fixed)"], rows
+    assert "(fixed)" not in rows["paper-switching"] and float(rows["paper-switching"][4]) > 0
+    assert result.laws == {"paper-switching": "switching", "paper-twisting": "twisting"}
+
+
 def test_in_process_grid_writes_one_row_per_run_and_the_plots(tmp_path):
     out = tmp_path / "out"
     result = sw.run_sweep(grid_sweep(tmp_path), out, in_process=True, progress=False)

@@ -72,8 +72,9 @@ FMU every 0.2 ms while a PID FMU drives the load actuator.
 
 Start with `cosim run` (the paper's switching run, results in results/paper-switching/), then
 `cosim table` (the paper's Table I from simulation). Scenarios are YAML files: `cosim list`
-shows the shipped ones and the sweeps, `cosim schema` prints their JSON schema, `cosim validate`
-checks a scenario, a sweep or an FMU without running anything.
+shows the shipped ones, the sweeps and the calibrations by their names (taken from any folder),
+`cosim schema` prints their JSON schema, `cosim validate` checks a scenario, a sweep, a
+calibration or an FMU without running anything.
 """
 
 
@@ -197,12 +198,14 @@ def _summary(result) -> str:
                              ("std_u", "Std(u)", " V"), ("mean_alpha", "Mean(alpha)", "")):
         value = m.get(key)
         shown = f"{'-' if value is None else f'{value:.4g}'}{unit}"
+        if key == "mean_alpha" and value is not None:  # a law's own alpha said as such, not a result
+            shown = table.alpha_text(law, value, shown)
         beside = paper.get(key) if paper else None
         lines.append((f"  {label:<12} {shown:<14}" + (f" (paper's Table I, {law}: {beside:.4g}{unit})"
                                                       if beside is not None else "")).rstrip())
     if result.out_dir is not None:
         figures = [f for f in m.get("files", []) if f.endswith((".png", ".svg", ".pdf"))]
-        page = " and index.html" if (result.out_dir / index_page.NAME).is_file() else ""
+        page = f" and {index_page.NAME}" if index_page.NAME in m.get("files", []) else ""
         lines.append(f"  results in {result.out_dir}/" + (f": {len(figures)} figures{page}" if figures else ""))
     return "\n".join(lines)
 
@@ -286,10 +289,12 @@ def cmd_run(args: argparse.Namespace) -> int:
     update, close = _progress(scenario.n_steps, scenario.name)
     try:
         with _output_errors():
-            result = run_scenario(scenario, out, progress=update, keep_trace=False, figures=RUN_FIGURES)
+            result = run_scenario(scenario, out, progress=update, keep_trace=False, figures=RUN_FIGURES,
+                                  page=index_page.write)
     finally:
         close()
-    _write_index(result, out)
+    if result.page_error:  # a disk that cannot take the page is a warning: the run stands
+        print(f"cosim: {out / index_page.NAME}: {result.page_error}", file=sys.stderr)
     print(_summary(result))
     _print_warnings(result)
     if not result.ok:
@@ -298,16 +303,6 @@ def cmd_run(args: argparse.Namespace) -> int:
     if "plot_error" in result.metrics:
         print(f"cosim: {scenario.name}: the figures failed: {result.metrics['plot_error']}", file=sys.stderr)
     return EXIT_OK
-
-
-def _write_index(result, out: Path) -> None:
-    """The run folder's index.html (cosim.reports.index_page); a disk that cannot take it is a warning."""
-    if result.status == "interrupted":
-        return
-    try:
-        index_page.write(out, result.metrics, result.scenario.controller.type)
-    except OSError as exc:
-        print(f"cosim: {out / index_page.NAME}: not written: {exc.strerror or exc}", file=sys.stderr)
 
 
 def cmd_table(args: argparse.Namespace) -> int:
@@ -431,6 +426,11 @@ def cmd_validate(args: argparse.Namespace) -> int:
     from fmpy.validation import validate_fmu
 
     path = Path(args.file)
+    if path.suffix != ".fmu" and not path.exists():  # a shipped file's name, as `cosim run` takes it
+        try:
+            path = sc.find(args.file)
+        except sc.ScenarioError as exc:
+            raise CliError(f"cosim validate: {exc}") from None
     if not path.exists():
         raise CliError(f"cosim validate: {path}: no such file")
     if path.suffix in (".yaml", ".yml"):
@@ -656,7 +656,7 @@ def parser() -> argparse.ArgumentParser:
                                    "or an FMU's model description (with FMPy), without running anything.")
     v.add_argument("file", help="a scenario, sweep or calibration .yaml, or an .fmu")
     v.set_defaults(func=cmd_validate)
-    sub.add_parser("list", help="list the shipped scenarios and sweeps").set_defaults(func=cmd_list)
+    sub.add_parser("list", help="list the shipped scenarios, sweeps and calibrations").set_defaults(func=cmd_list)
     s = sub.add_parser("schema", help="print the JSON schema of scenario (or sweep) files")
     s.add_argument("kind", nargs="?", choices=("scenario", "sweep"), default="scenario",
                    help="which files (default: scenario)")

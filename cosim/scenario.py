@@ -186,8 +186,9 @@ BENCH_PARAMETERS = tuple(v for v in bench_model.variables() if v.causality == "p
 BENCH_PARAMETER_NAMES = tuple(v.name for v in BENCH_PARAMETERS)
 BENCH_ROWS = {v.name: v for v in BENCH_PARAMETERS}
 
-#: The bench's Integer parameters that a scenario may give by name.
+#: The bench's Integer parameters that a scenario may give by name, and their names by code.
 NAMED = {"flow_model": ph.FLOW_MODELS, "friction_model": ph.FRICTION_MODELS}
+NAME_OF = {key: {code: name for name, code in named.items()} for key, named in NAMED.items()}
 #: A chamber is filled from the supply and vented to the atmosphere: it cannot start outside
 #: [p_atm, p_s]. A start speed beyond the paper's operating domain |v| <= 1 m/s would leave the
 #: domain at the first step, so it is refused too, though the model holds up to higher speeds.
@@ -249,18 +250,33 @@ def check_bench(overrides: dict[str, Any]) -> dict[str, float]:
             problems.append(((key,), problem))
         else:
             out[key] = float(NAMED[key].get(value, value) if key in NAMED else value)
-    if not problems:  # the ranges that depend on two parameters
-        merged = ph.bench_defaults() | out
-        if merged["u_db"] >= merged["u_max"]:
-            problems.append((("u_db",), f"must be below u_max = {merged['u_max']:g} V (got {merged['u_db']:g})"))
-        if abs(out.get("y_start", 0.0)) >= merged["y_stop"]:
-            problems.append((("y_start",), f"must be inside the end stops, |y_start| < y_stop = "
-                                           f"{merged['y_stop']:g} m (got {out['y_start']:g})"))
-        if out.get("friction_model") == ph.FRICTION_MODELS["lugre"] and (lugre := ph.lugre_violation(merged)):
+    # the ranges that depend on two parameters, reported with the others: each checked when the
+    # values it reads are valid (a bad one is its own problem already)
+    bad = {path[0] for path, _ in problems}
+    merged = ph.bench_defaults() | out
+
+    def valid(*names: str) -> bool:
+        return not bad.intersection(names)
+
+    if valid("u_db", "u_max") and merged["u_db"] >= merged["u_max"]:
+        problems.append((("u_db",), f"must be below u_max = {merged['u_max']:g} V (got {merged['u_db']:g})"))
+    if valid("y_start", "y_stop") and abs(out.get("y_start", 0.0)) >= merged["y_stop"]:
+        problems.append((("y_start",), f"must be inside the end stops, |y_start| < y_stop = "
+                                       f"{merged['y_stop']:g} m (got {out['y_start']:g})"))
+    if out.get("friction_model") == ph.FRICTION_MODELS["lugre"] and valid("F_c", "F_s"):
+        # sigma1's range reads sigma0 and M: with either bad, F_c and F_s are checked alone (sigma1 = 0 passes)
+        damping = valid("sigma0", "sigma1", "M")
+        if lugre := ph.lugre_violation(merged if damping else {**merged, "sigma1": 0.0}):
             problems.append(((lugre[0],), lugre[1]))
     if problems:
         raise Invalid(*problems)
     return out
+
+
+def bench_parameters(bench: Mapping[str, Any]) -> dict[str, float]:
+    """A scenario's ``bench`` as the bench FMU takes it (docs/model.md §3): every value a number,
+    ``flow_model`` and ``friction_model`` their Integer codes (``iso6358`` 1, ``lugre`` 1)."""
+    return {key: float(NAMED[key][v] if key in NAMED and isinstance(v, str) else v) for key, v in bench.items()}
 
 
 def _bench_json_schema() -> dict[str, Any]:
@@ -424,8 +440,10 @@ class Scenario(Strict):
 
     @field_validator("bench")
     @classmethod
-    def _bench(cls, value: dict[str, Any]) -> dict[str, float]:
-        return check_bench(value)
+    def _bench(cls, value: dict[str, Any]) -> dict[str, float | str]:
+        # the models by name (flow_model: iso6358), as a file writes them and as scenario.bench
+        # shows them; the FMU takes their Integer codes, bench_parameters(scenario.bench)
+        return {key: NAME_OF[key][int(v)] if key in NAMED else v for key, v in check_bench(value).items()}
 
     @model_validator(mode="after")
     def _steps(self, info: ValidationInfo) -> Scenario:
@@ -484,9 +502,6 @@ class Scenario(Strict):
             for key in (*PAPER_GAINS, *LAW_KEYS):
                 if ctrl.get(key) is None:
                     ctrl.pop(key, None)
-        for key, named in NAMED.items():
-            if key in data["bench"]:
-                data["bench"][key] = {v: k for k, v in named.items()}[int(data["bench"][key])]
         return data
 
     def to_yaml(self) -> str:
@@ -842,7 +857,9 @@ def with_steps(found: list[tuple[tuple[str, ...], str]], data: Any, written: set
     file with another mistake would not say that its step does not divide its duration."""
     if not any(loc[:1] in (("duration",), ("step",)) for loc, _ in found) and isinstance(data, dict):
         duration, step = data.get("duration", 60.0), data.get("step", 2e-4)
-        if all(isinstance(x, float) and math.isfinite(x) and x > 0 for x in (duration, step)):
+        # a whole number is a duration too (`duration: 10`): strict pydantic takes an int for a float
+        if all(isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x) and x > 0
+               for x in (duration, step)):
             extra = steps_problem(duration, step, written)
             if extra is not None:
                 return [*found, extra]
@@ -864,10 +881,13 @@ def from_data(data: dict[str, Any], where: Where | None = None, source: str = "<
 def find(name: str | Path) -> Path:
     """The file ``name`` means: a path (absolute, or from the current folder), else a shipped
     file's name as ``extends:`` finds it (``paper/switching`` or ``paper/switching.yaml``, under
-    ``scenarios/``; sweeps and calibrations too: ``sweeps/eps-bands``), from any folder. Refused in
-    one line, naming where it looked."""
+    ``scenarios/``; sweeps and calibrations too: ``sweeps/eps-bands``), from any folder, also as
+    the docs write it from the checkout (``scenarios/sweeps/eps-bands.yaml``). Refused in one line,
+    naming where it looked."""
     path = Path(name)
     tried = [path] if path.is_absolute() else [path, SCENARIO_ROOT / path]
+    if not path.is_absolute() and path.parts[:1] == (SCENARIO_ROOT.name,):  # as the docs write it, from the checkout
+        tried.append(SCENARIO_ROOT.joinpath(*path.parts[1:]))
     for candidate in tried:
         for file in (candidate, candidate.with_name(candidate.name + ".yaml")):
             if file.is_file():
@@ -875,6 +895,18 @@ def find(name: str | Path) -> Path:
     looked = " and ".join(str(t) for t in tried)
     raise ScenarioError(f"{name}: no such scenario file (looked for {looked}, with and without .yaml; "
                         "`cosim list` shows the shipped ones)")
+
+
+def found_or_as_given(path: Path) -> Path:
+    """``path`` if it exists, else the shipped file it names (:func:`find`), else ``path`` as given:
+    the readers of sweep and calibration files take the commands' names too, and word a missing
+    file their own way."""
+    if path.exists():
+        return path
+    try:
+        return find(path)
+    except ScenarioError:
+        return path
 
 
 def parse_sets(items: Sequence[str], option: str = "--set") -> dict[str, Any]:

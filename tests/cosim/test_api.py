@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 import cosim
+from cosim import cli
 from cosim import scenario as sc
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -140,6 +141,28 @@ def test_shipped_names_are_found_from_any_folder(monkeypatch, tmp_path):
     assert cosim.load("paper/switching").name == "mine"
 
 
+@pytest.mark.parametrize("written", ["scenarios/sweeps/robustness.yaml", "scenarios/paper/switching",
+                                     "scenarios/calibration/paper-fidelity.yaml"])
+def test_the_docs_paths_from_the_checkout_work_from_any_folder(monkeypatch, tmp_path, capsys, written):
+    """docs/sweeps.md, docs/reproduction.md and the README write `cosim sweep
+    scenarios/sweeps/robustness.yaml`: run from a folder outside the checkout (a new user's pass,
+    issue 27) it was no such file."""
+    monkeypatch.chdir(tmp_path)
+    assert sc.find(written) == sc.SCENARIO_ROOT / Path(written).relative_to("scenarios").with_suffix(".yaml")
+    assert cli.main(["validate", written]) == 0, capsys.readouterr().err
+
+
+def test_the_python_sweep_and_calibration_readers_take_the_names_too(monkeypatch, tmp_path):
+    """docs/sweeps.md's `plan("scenarios/sweeps/eps-bands.yaml")`, from a folder outside the checkout."""
+    from cosim.studies.calibrate_schema import load_calibration
+    from cosim.studies.sweep import plan
+
+    monkeypatch.chdir(tmp_path)
+    assert len(plan("scenarios/sweeps/eps-bands.yaml")[1]) == 16
+    assert len(plan("sweeps/robustness")[1]) == 64
+    assert load_calibration("calibration/synthetic")[0].name == "synthetic"
+
+
 def test_import_cosim_loads_nothing_heavy():
     code = "import sys, cosim; print(sorted(m for m in ('numpy', 'casadi', 'fmpy', 'pandas') if m in sys.modules))"
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60, check=True)
@@ -209,6 +232,17 @@ def test_a_run_folder_has_an_index_page_of_its_figures_and_metrics(tmp_path):
     assert f"{metrics['energy']:.4g}" in html and "paper-switching: ok" in html
     assert "7 figures and index.html" in proc.stdout
     assert "paper's Table I" not in proc.stdout  # a 0.4 s run is not compared with the 60 s table
+    # metrics.json lists every file of the folder, the page too (issue 27: it was missing), so that
+    # the next run into the folder removes it with the rest: an interrupted run leaves no stale page
+    assert metrics["files"][-1] == "index.html"
+    assert sorted(metrics["files"]) == sorted(p.name for p in out.iterdir() if not p.name.startswith("."))
+
+
+def test_the_api_s_run_lists_its_page_in_metrics_json(tmp_path):
+    result = cosim.run("paper/switching", out=tmp_path / "api", duration=0.2, plots=False)
+    listed = json.loads((tmp_path / "api" / "metrics.json").read_text())["files"]
+    assert listed == result.metrics["files"] == ["trace.csv", "scenario.yaml", "metrics.json", "index.html"]
+    assert (tmp_path / "api" / "index.html").is_file()
 
 
 def test_the_documented_calibration_commands_work_from_any_folder(tmp_path):

@@ -70,6 +70,19 @@ def test_build_fmu_and_validate_commands(capsys):
         assert capsys.readouterr().out.strip().endswith("0 problem(s)")
 
 
+def test_validate_takes_the_shipped_names_from_any_folder(tmp_path, capsys, monkeypatch):
+    """`cosim list` says each shipped file runs by its name from any folder; `cosim validate
+    paper/switching.yaml` said "no such file" outside the checkout (issue 27, a new user's pass)."""
+    monkeypatch.chdir(tmp_path)
+    for name, kind in (("paper/switching.yaml", "scenario"), ("paper/twisting", "scenario"),
+                       ("sweeps/eps-bands.yaml", "sweep"), ("calibration/synthetic", "calibration")):
+        assert cli.main(["validate", name]) == 0, name
+        out = capsys.readouterr().out
+        assert f"a valid {kind}" in out and str(sc.SCENARIO_ROOT) in out, out
+    assert cli.main(["validate", "paper/no-such"]) == 2
+    assert capsys.readouterr().err.startswith("cosim validate: paper/no-such: no such scenario file (looked for")
+
+
 def test_validate_reports_a_broken_fmu(tmp_path, capsys):
     broken = tmp_path / "broken.fmu"
     broken.write_bytes(b"not a zip")
@@ -90,6 +103,26 @@ def test_list_into_a_closed_pipe_exits_quietly():
     proc = subprocess.run(f"{sys.executable} -m cosim list | head -1", shell=True, capture_output=True, text=True)
     assert proc.returncode == 0
     assert "Traceback" not in proc.stderr and "BrokenPipe" not in proc.stderr
+
+
+@pytest.mark.parametrize("law, fixed", [("twisting", "0 (fixed)"), ("linear", "1 (fixed)"), ("switching", None)])
+def test_a_run_of_a_law_that_fixes_alpha_says_so(tmp_path, capsys, law, fixed):
+    """`cosim run` printed Mean(alpha) 0 for a twisting run as if it were a result (issue 27); Table I
+    has none for twisting and linear, whose alpha is fixed: the run's, its page's and the table's
+    value says fixed."""
+    from cosim.reports import table
+
+    assert cli.main(["run", f"paper/{law}", "--duration", "0.2", "--out", str(tmp_path / law)]) == 0
+    line = next(x for x in capsys.readouterr().out.splitlines() if "Mean(alpha)" in x)
+    page = (tmp_path / law / "index.html").read_text(encoding="utf-8")
+    if fixed is None:  # the switching law's alpha is a result: a number, no word
+        assert "fixed" not in line and "(fixed)" not in page
+    else:
+        assert line.split() == ["Mean(alpha)", *fixed.split()], line
+        assert f"<tr><td>Mean(alpha)</td><td>{fixed}</td><td>-</td></tr>" in page
+    m = {name: dict(values) for name, values in table.PAPER_TABLE.items()}
+    m["twisting"]["mean_alpha"], m["linear"]["mean_alpha"] = 0.0, 1.0
+    assert "| Mean(alpha) | 0.67 | 0 (fixed) | 1 (fixed) | 0.38 | 0.67 | - | - | 0.38 |" in table.markdown(m)
 
 
 def test_table_markdown_escapes_pipes_and_shows_savings_in_percent():

@@ -259,6 +259,41 @@ def test_a_step_that_does_not_divide_the_duration_points_at_the_step_where_it_is
         sc.load(path)
 
 
+def test_a_file_with_several_errors_reports_every_one_the_step_and_the_bench_s_cross_checks_too(tmp_path):
+    """A whole-number duration (`duration: 10`) with a step that does not divide it, beside other
+    mistakes: once the step's problem was said only when it was the file's only one (issue 27), and
+    the bench's ranges that depend on two values only when every bench value was valid."""
+    path = write(tmp_path, "several.yaml", """\
+        name: several
+        extends: paper/switching.yaml
+        duration: 10
+        step: 3.0e-4
+        bench:
+          M: -1.0
+          F_s: 250.0
+          u_db: 12.0
+        controller:
+          k1: -5.0
+        """)
+    with pytest.raises(sc.ScenarioError) as info:
+        sc.load(path)
+    assert str(info.value).splitlines() == [
+        f"{path}:4: step: must divide the duration 10 s into whole steps (got 0.0003 s: 33333.33333 steps)",
+        f"{path}:6: bench.M: must be > 0 kg (got -1)",
+        f"{path}:7: bench.F_s: must be in F_c..2*F_c = 94.36..188.72 N with friction_model lugre (got 250)",
+        f"{path}:8: bench.u_db: must be below u_max = 10 V (got 12)",
+        f"{path}:10: controller.k1: must be > 0 (got -5.0)",
+    ]
+    # alone, each is the same line; a value that is bad on its own is not blamed twice
+    alone = write(tmp_path, "alone.yaml", "name: a\nduration: 10\nstep: 3.0e-4\n")
+    with pytest.raises(sc.ScenarioError, match=r"alone\.yaml:3: step: must divide the duration 10 s"):
+        sc.load(alone)
+    bad_f_c = write(tmp_path, "bad_f_c.yaml", "name: b\nextends: paper/switching.yaml\nbench:\n  F_c: -1.0\n")
+    with pytest.raises(sc.ScenarioError) as info:
+        sc.load(bad_f_c)
+    assert str(info.value) == f"{bad_f_c}:4: bench.F_c: must be >= 0 N (got -1)"
+
+
 def test_files_over_one_megabyte_are_refused_without_being_read(tmp_path):
     path = tmp_path / "big.yaml"
     path.write_text("name: big\ndescription: '" + "x" * 2_000_000 + "'\n")
@@ -371,8 +406,25 @@ def test_the_docs_user_controller_example_runs_as_written(tmp_path):
 def test_a_lugre_bench_is_accepted_by_name_and_resolves_to_its_name(tmp_path):
     body = "name: x\nbench:\n  friction_model: lugre\n  F_c: 50\n  F_s: 100\n  sigma0: 1.0e+7\n  v_st: 0.05\n"
     s = sc.load(write(tmp_path, "lugre.yaml", body))
-    assert s.bench["friction_model"] == 1
+    assert s.bench["friction_model"] == "lugre" and sc.bench_parameters(s.bench)["friction_model"] == 1.0
     assert s.resolved()["bench"]["friction_model"] == "lugre"
     # the LuGre ranges bind only the LuGre model: a tanh bench keeps F_c = 0
     assert sc.load(write(tmp_path, "tanh.yaml", "name: x\nbench:\n  friction_model: tanh\n")).bench == {
-        "friction_model": 0}
+        "friction_model": "tanh"}
+
+
+def test_the_bench_shows_its_models_by_name_and_the_fmu_gets_their_codes(tmp_path):
+    """scenario.bench (a notebook's view of the scenario, repr included) said flow_model 1.0 and
+    friction_model 1.0 where the file said iso6358 and lugre (issue 27); a code in the file is shown
+    by its name too. The FMU's Integer parameters take the codes (docs/model.md §3)."""
+    s = sc.load("paper/switching")
+    assert s.bench["flow_model"] == "iso6358" and s.bench["friction_model"] == "lugre"
+    assert "'flow_model': 'iso6358'" in repr(s) and "'friction_model': 'lugre'" in repr(s)
+    fmu = sc.bench_parameters(s.bench)
+    assert fmu["flow_model"] == 1.0 and fmu["friction_model"] == 1.0 and fmu["F_c"] == s.bench["F_c"]
+    assert all(isinstance(v, float) for v in fmu.values())
+    coded = sc.load(write(tmp_path, "coded.yaml", "name: c\nbench:\n  flow_model: 0\n  friction_model: 0\n"))
+    assert coded.bench == {"flow_model": "polynomial", "friction_model": "tanh"}
+    assert sc.bench_parameters(coded.bench) == {"flow_model": 0.0, "friction_model": 0.0}
+    again = s.model_copy(update={"bench": {"friction_model": "tanh"}})  # merged, validated, by name again
+    assert again.bench["friction_model"] == "tanh" and again.bench["flow_model"] == "iso6358"

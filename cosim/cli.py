@@ -57,6 +57,7 @@ from .reports import index_page, table  # noqa: E402
 from .reports.run_figures import RUN_FIGURES  # noqa: E402
 from .studies import sweep_schema  # noqa: E402
 from .studies.calibrate_schema import checked_trace, load_calibration  # noqa: E402
+from .studies.calibrate_schema import json_schema as calibration_schema  # noqa: E402
 
 for _sig, _handler in _STARTING.items():
     signal.signal(_sig, _handler)
@@ -478,6 +479,8 @@ def cmd_list(args: argparse.Namespace) -> int:
 def cmd_schema(args: argparse.Namespace) -> int:
     if args.kind == "sweep":
         print(sweep_schema.json_schema())
+    elif args.kind == "calibration":
+        print(calibration_schema())
     else:
         print(sc.json_schema())
     return EXIT_OK
@@ -657,8 +660,8 @@ def parser() -> argparse.ArgumentParser:
     v.add_argument("file", help="a scenario, sweep or calibration .yaml, or an .fmu")
     v.set_defaults(func=cmd_validate)
     sub.add_parser("list", help="list the shipped scenarios, sweeps and calibrations").set_defaults(func=cmd_list)
-    s = sub.add_parser("schema", help="print the JSON schema of scenario (or sweep) files")
-    s.add_argument("kind", nargs="?", choices=("scenario", "sweep"), default="scenario",
+    s = sub.add_parser("schema", help="print the JSON schema of scenario (or sweep, or calibration) files")
+    s.add_argument("kind", nargs="?", choices=("scenario", "sweep", "calibration"), default="scenario",
                    help="which files (default: scenario)")
     s.set_defaults(func=cmd_schema)
     w = sub.add_parser("sweep", help="many runs (a grid or a Monte Carlo) on Dask",

@@ -28,6 +28,7 @@ value without such a range must stay inside the bench's own domain at both bound
 
 from __future__ import annotations
 
+import json
 import re
 import warnings
 from collections.abc import Mapping
@@ -401,3 +402,8 @@ def checked_trace(cal: Calibration, path: Path) -> dict[str, np.ndarray]:
     if problem is not None:
         raise CalibrationError(f"{path}:{problem}")
     return columns
+
+
+def json_schema() -> str:
+    """The JSON schema of a calibration file, as printed by ``cosim schema calibration``."""
+    return json.dumps(Calibration.model_json_schema(), indent=2)

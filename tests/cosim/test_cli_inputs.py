@@ -145,13 +145,16 @@ def test_list_has_headers_and_the_sweeps(capsys):
     assert "invalid" not in "\n".join(lines)
 
 
-def test_schema_prints_the_scenario_or_the_sweep_schema(capsys):
+def test_schema_prints_the_scenario_the_sweep_or_the_calibration_schema(capsys):
     assert cli.main(["schema"]) == 0
     scenario = json.loads(capsys.readouterr().out)
     assert scenario["properties"]["bench"]["properties"]["F_c"]["description"] == "Coulomb friction force (N)"
     assert cli.main(["schema", "sweep"]) == 0
     sweep = json.loads(capsys.readouterr().out)
     assert sweep["title"] == "Sweep" and "monte_carlo" in sweep["properties"]
+    assert cli.main(["schema", "calibration"]) == 0
+    calibration = json.loads(capsys.readouterr().out)
+    assert calibration["title"] == "Calibration" and "relative" in calibration["properties"]
 
 
 def test_validate_checks_a_scenario_and_a_sweep_without_running(tmp_path, capsys):

@@ -234,7 +234,7 @@ def _build_fmus(force: bool = False) -> dict[str, Path]:
 def cmd_run_ssp(args: argparse.Namespace) -> int:
     if args.set:
         raise CliError("cosim: --set applies to a scenario; an .ssp sets its parameters in its bindings")
-    out = Path(args.out) if args.out else Path("results") / Path(args.scenario).stem
+    out = Path(args.out) if args.out else Path("results") / (Path(args.scenario).stem or "ssp")
     for name in ("duration", "step"):
         value = getattr(args, name)
         if value is not None and not value > 0:
@@ -242,14 +242,17 @@ def cmd_run_ssp(args: argparse.Namespace) -> int:
     try:
         result = run_ssp(args.scenario, out, duration=args.duration, step=args.step, order=args.order,
                          exchange_in_initialization=args.exchange_in_initialization,
-                         nanosecond_grid=args.nanosecond_grid, keep_trace=False)
+                         nanosecond_grid=args.nanosecond_grid, keep_trace=False, sequence=args.sequence)
     except SSPError as exc:
         raise CliError(f"cosim: {exc}") from None
     except OutputError as exc:  # a folder that cannot take the run, or one in use: as `cosim run SCENARIO`
         raise CliError(f"cosim: {exc}", EXIT_RUN_FAILED) from None
     m = result.metrics
-    print(f"{m['system']}: {m['status']} after {m['steps']} of {m['steps_planned']} steps ({m['order']}); "
-          f"results in {out}/")
+    ended = m["status"]
+    if "terminated" in m:  # an FMU ended the simulation: a clean end
+        ended = f"terminated by {m['terminated']['component']} at t = {m['terminated']['time']:.9g} s"
+    print(f"{m['system']}: {ended} after {m['steps']} of {m['steps_planned']} steps ({m['order']}, "
+          f"step {m['step']!r} s ({m['step_from']}), sequence {', '.join(m['sequence'])}); results in {out}/")
     if not result.ok:
         print(f"cosim: {args.scenario}: {result.status}: {result.error}", file=sys.stderr)
         return _exit_code(result)
@@ -268,12 +271,22 @@ def cmd_export_ssp(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def is_ssp(name: str | None) -> bool:
+    """Whether ``cosim run NAME`` names an SSP: an ``.ssp`` archive (any case), a bare ``.ssd``,
+    or a folder holding ``SystemStructure.ssd`` (an unpacked archive); else a scenario."""
+    if not name:
+        return False
+    path = Path(name)
+    return path.suffix.lower() in (".ssp", ".ssd") or (path.is_dir() and (path / "SystemStructure.ssd").is_file())
+
+
 def cmd_run(args: argparse.Namespace) -> int:
-    if args.scenario and args.scenario.endswith(".ssp"):
+    if is_ssp(args.scenario):
         return cmd_run_ssp(args)
-    if args.step is not None or args.order is not None or args.exchange_in_initialization or args.nanosecond_grid:
-        raise CliError("cosim: --step, --order, --exchange-in-initialization and --nanosecond-grid apply to an "
-                       ".ssp file; a scenario sets its step and order in master:")
+    if (args.step is not None or args.order is not None or args.exchange_in_initialization or args.nanosecond_grid
+            or args.sequence is not None):
+        raise CliError("cosim: --step, --order, --sequence, --exchange-in-initialization and --nanosecond-grid apply "
+                       "to an .ssp file; a scenario sets its step and order in master:")
     scenario, _ = _load(args.scenario, args.set)
     scenario = _with_duration(scenario, args.duration)
     out = Path(args.out) if args.out else Path("results") / scenario.name
@@ -598,8 +611,13 @@ def parser() -> argparse.ArgumentParser:
     r.add_argument("--set", action="append", default=[], metavar="KEY.PATH=VALUE",
                    help="set one of the scenario's keys, as a variant file would (repeatable), e.g. "
                         "--set controller.k1=2500 --set bench.F_c=80; validated with the file")
-    r.add_argument("--step", type=float, help="an .ssp's communication step (s) (default: the file's)")
+    r.add_argument("--step", type=float,
+                   help="an .ssp's communication step (s) (default: the file's, else the stepSize its FMUs agree on)")
     r.add_argument("--order", choices=("gauss-seidel", "jacobi"), help="an .ssp's stepping order (default: the file's)")
+    r.add_argument("--sequence", choices=("graph", "file"),
+                   help="an .ssp: the components step in the order of the connections and the FMUs' direct "
+                        "dependencies (graph) or as the file lists them (file) (default: file for this project's "
+                        "exports, graph for others)")
     r.add_argument("--exchange-in-initialization", action="store_true",
                    help="an .ssp: set every connected input from its source's output in initialisation mode, "
                         "before fmi2ExitInitializationMode, as libcosim does (default: only after it, as the "

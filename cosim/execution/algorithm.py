@@ -35,10 +35,19 @@ given ``u_load(t_{k+1})``). Jacobi::
     resolved in order), RECORD, then every STEP i, then every GET i
 
 every slave sees values at ``t_k`` only (the bench is given ``u_load(t_k)``).
+
+"Each slave" is in the run's *sequence*: the order the slaves were added (a scenario's, an SSP
+exported by this project), or one computed from the system's graph (:func:`sequence`: every
+slave after the slaves that feed an input its outputs depend on directly). Under Jacobi a slave
+whose inputs were set before a slave feeding them resolved an output with direct feedthrough is
+given its inputs once more after ``RECORD`` (``again``), so that it steps on the values of the
+row: every row is consistent, and so is the last one (:meth:`Master.run
+<cosim.execution.master.Master.run>` resolves the direct feedthrough of ``t_N`` the same way).
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Literal, NamedTuple
 
 Order = Literal["gauss-seidel", "jacobi"]
@@ -59,16 +68,41 @@ class Op(NamedTuple):
         return OP_NAMES[self.code] + (f" {self.slave}" if self.slave >= 0 else "")
 
 
-def step_plan(order: Order, n_slaves: int) -> tuple[Op, ...]:
-    """The operations of one macro step under ``order`` for ``n_slaves`` slaves (module doc)."""
-    slaves = range(n_slaves)
+def step_plan(order: Order, n_slaves: int, sequence: Sequence[int] | None = None,
+              again: Sequence[int] = ()) -> tuple[Op, ...]:
+    """The operations of one macro step under ``order`` for ``n_slaves`` slaves taken in
+    ``sequence`` (default: ``0 .. n_slaves-1``); under Jacobi, ``again``: the slaves given their
+    inputs once more after ``RECORD`` (module doc)."""
+    slaves = tuple(range(n_slaves)) if sequence is None else tuple(sequence)
+    if sorted(slaves) != list(range(n_slaves)):
+        raise ValueError(f"sequence {list(slaves)} is not an order of the {n_slaves} slaves")
     head = [Op(CONTROL), Op(SOURCES)]
     if order == "gauss-seidel":
         return (*head, Op(RECORD), *(op for i in slaves for op in (Op(SET, i), Op(STEP, i), Op(GET, i))))
     if order == "jacobi":
         return (*head, *(op for i in slaves for op in (Op(SET, i), Op(GET, i))), Op(RECORD),
-                *(Op(STEP, i) for i in slaves), *(Op(GET, i) for i in slaves))
+                *(Op(SET, i) for i in slaves if i in again), *(Op(STEP, i) for i in slaves),
+                *(Op(GET, i) for i in slaves))
     raise ValueError(f"order must be 'gauss-seidel' or 'jacobi', not {order!r}")
+
+
+def sequence(names: Sequence[str], needs: dict[str, set[str]], prefers: dict[str, set[str]]) -> list[str]:
+    """An order of the components ``names`` (given in file order) for stepping: each after the
+    components it ``needs`` before it (it has an output that depends directly on an input they
+    feed: its outputs at ``t_{k+1}`` are then computed from theirs at ``t_{k+1}``), and, where
+    that leaves a choice, after those it ``prefers`` before it (any other connection into it:
+    Gauss-Seidel gives it their newer values); the file order decides the rest. ``needs`` must
+    have no cycle among components that is not broken by file order: a cycle of ``prefers``
+    alone is broken at the first component in the file that needs nothing not yet placed."""
+    placed: list[str] = []
+    left = list(names)
+    while left:
+        free = [n for n in left if not (needs.get(n, set()) | prefers.get(n, set())) - set(placed)]
+        if not free:  # a cycle of connections: drop the preferences, keep the needs
+            free = [n for n in left if not needs.get(n, set()) - set(placed)] or left
+        placed.append(free[0])
+        left.remove(free[0])
+    return placed
 
 
 def step_times(t0: float, h: float, nanosecond_grid: bool):

@@ -30,7 +30,7 @@ from controller.base import ControlOutput, Measurement, Reference
 from fmu_plant.build import BuildError, native_library
 
 from .algorithm import Op, step_times
-from .slaves import SlaveError
+from .slaves import FMI2_DISCARD, SlaveError, SlaveTerminated
 from .stepper import Between, System, bad_output, controller_error
 
 SOURCE = Path(__file__).resolve().parent / "c" / "kernel.c"
@@ -242,6 +242,11 @@ class KernelStepper:
         if index < 0:
             return RuntimeError(f"{what} failed with status {status} at t = {t:.9g} s")
         slave = self.system.slaves[index]
+        if what == "fmi2DoStep" and status == FMI2_DISCARD and slave.terminated():
+            ended = SlaveTerminated(slave.name, t)  # the run ends at t_k: the bus recorded there
+            ended.steps_done = k
+            ended.final_bus = self.kernel.rows[k - self.kernel._ctx.k0, : self.system.n_bus].tolist()
+            return ended
         exc = SlaveError(f"{slave.name}: {what} failed at t = {t:.9g} s{slave._last_message()}")
         exc.steps_done = k  # type: ignore[attr-defined]
         return exc

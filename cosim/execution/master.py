@@ -80,7 +80,8 @@ class Master:
     #: results, ``"fail"`` stops the run there
     on_out_of_domain: Literal["warn", "fail"] = "warn"
     #: before the first step, let each slave in order take its inputs from the bus and give its
-    #: outputs once (the start values resolved as far as the order allows; no slave steps)
+    #: outputs once (the start values resolved as far as the order allows; no slave steps); under
+    #: Jacobi, the same after the last step, so that :attr:`final_bus` is consistent as every row is
     settle: bool = False
     #: exchange the connections in initialisation mode, as libcosim does: every slave enters
     #: initialisation mode and gives its outputs; then, as many times as there are slaves, each
@@ -93,7 +94,13 @@ class Master:
     #: ``t_k = (t0_ns + k*h_ns)/1e9`` and each step's size ``t_{k+1} - t_k`` (which varies in its
     #: last bits), instead of ``t_k = t0 + k*h`` with the one size ``h``
     nanosecond_grid: bool = False
-    #: the bus after the last macro step of the last run (the signals at ``t_N``)
+    #: the slaves' names in the order they step (docs/model.md §5), ``None``: the order they were
+    #: added; under Jacobi, ``again``: those given their inputs once more after the row is
+    #: recorded (:func:`~cosim.execution.algorithm.step_plan`)
+    sequence: list[str] | None = None
+    again: tuple[str, ...] = ()
+    #: the bus after the last macro step of the last run (the signals at ``t_N``; under Jacobi
+    #: with :attr:`settle`, the direct feedthrough resolved at ``t_N`` in the sequence, as in every row)
     final_bus: list[float] = field(default_factory=list)
     slaves: list[Slave] = field(default_factory=list)
     signals: list[str] = field(default_factory=list)
@@ -210,6 +217,8 @@ class Master:
                 self.final_bus = list(stepper.bus())
                 stepper.close()
                 self.timings = stepper.timings()
+            if self.order == "jacobi" and self.settle:  # t_N resolved as every row was
+                self._resolve(system, self.final_bus)
         except SlaveError as exc:
             if not hasattr(exc, "steps_done"):  # failed in setup, before any step
                 exc.steps_done = 0  # type: ignore[attr-defined]
@@ -222,6 +231,24 @@ class Master:
                 if log is not None:
                     log.listener = None
         return k
+
+    def _order(self) -> list[int]:
+        """The slaves' indices in :attr:`sequence`."""
+        if self.sequence is None:
+            return list(range(len(self.slaves)))
+        names = [s.name for s in self.slaves]
+        if sorted(self.sequence) != sorted(names):
+            raise ValueError(f"sequence {self.sequence} must name the slaves {names} once each")
+        return [names.index(n) for n in self.sequence]
+
+    def _resolve(self, system: System, bus: list) -> None:
+        """The direct feedthrough at the bus's time: each slave in the sequence given its inputs
+        from ``bus`` and its outputs read onto it (Jacobi's ``SET i, GET i``, at ``t_N``)."""
+        for i in self._order():
+            slave = self.slaves[i]
+            if system.inputs[i]:
+                slave.set_inputs([bus[j] for j in system.inputs[i]])
+                self._read_outputs(slave, bus)
 
     def _system(self, n_steps: int) -> System:
         """The run's wiring, checked: the bus index of every input, source and measurement."""
@@ -249,11 +276,13 @@ class Master:
             except Exception as exc:
                 raise controller_error(controller, None, 0, f"{type(exc).__name__}: {exc}") from exc
         return System(list(self.slaves), inputs, outputs, [self._index(n, "source") for n in self._sources], ctrl,
-                      len(self.signals), self.start_time, self.step, self.nanosecond_grid)
+                      len(self.signals), self.start_time, self.step, self.nanosecond_grid,
+                      typed=any(getattr(s, "typed", False) for s in self.slaves))
 
     def stepper(self, system: System, bus: list[float]) -> Stepper:
         """The stepper of the run: the C kernel's when :meth:`uses_native`, else the reference loop."""
-        plan = step_plan(self.order, len(system.slaves))
+        names = [s.name for s in self.slaves]
+        plan = step_plan(self.order, len(system.slaves), self._order(), [names.index(n) for n in self.again])
         if self.uses_native():
             return KernelStepper(system, plan, bus, CHUNK, compiled_controller=self.compiled_controller,
                                  timing=self.timing)
@@ -305,9 +334,9 @@ class Master:
                 slave.setup(t0, parameters.get(slave.name, {}))
                 self._read_outputs(slave, bus)
         if self.settle:
-            for slave, feeds in zip(self.slaves, inputs):
-                slave.set_inputs([bus[i] for i in feeds])
-                self._read_outputs(slave, bus)
+            for i in self._order():
+                self.slaves[i].set_inputs([bus[j] for j in inputs[i]])
+                self._read_outputs(self.slaves[i], bus)
 
     def _read_outputs(self, slave: Slave, bus: list[float]) -> None:
         if not slave.outputs:
@@ -328,9 +357,9 @@ class Master:
             slave.enter_initialization(t0, parameters.get(slave.name, {}))
             self._read_outputs(slave, bus)
         for _ in self.slaves:
-            for slave, feeds in zip(self.slaves, inputs):
-                slave.set_inputs([bus[i] for i in feeds])
-                self._read_outputs(slave, bus)
+            for i in self._order():
+                self.slaves[i].set_inputs([bus[j] for j in inputs[i]])
+                self._read_outputs(self.slaves[i], bus)
         for slave in self.slaves:
             slave.exit_initialization()
             self._read_outputs(slave, bus)

@@ -132,8 +132,10 @@ class TraceWriter:
             if self._parquet is None:
                 # doubles rarely repeat: no dictionary; their bytes split by significance compress
                 # better (5.1 MB against 7.4 MB for 10 s of the paper run, at 40 % of the CPU)
+                # (the doubles only: a typed SSP trace's integer, boolean and string columns as they are)
+                split = [f.name for f in arrow.schema if pa.types.is_floating(f.type)]
                 self._parquet = pq.ParquetWriter(self._file, arrow.schema, compression="zstd", use_dictionary=False,
-                                                 use_byte_stream_split=True)
+                                                 use_byte_stream_split=split)
             self._parquet.write_table(arrow)
         self.rows += arrow.num_rows
         self.written = tag

@@ -50,6 +50,23 @@ class SlaveError(RuntimeError):
     """A slave refused a call or failed a step; ``str()`` names the slave and the time."""
 
 
+class SlaveTerminated(Exception):
+    """A slave ended the simulation itself: its ``fmi2DoStep`` returned ``fmi2Discard`` and
+    ``fmi2GetBooleanStatus(fmi2Terminated)`` is true (FMI 2.0 §4.2.3). Not a failure: the run
+    ends at ``time``, the communication point the step started from; the stepper sets
+    ``steps_done`` and ``final_bus`` (the bus recorded at that point)."""
+
+    def __init__(self, slave: str, time: float) -> None:
+        super().__init__(f"{slave} ended the simulation at t = {time:.9g} s (fmi2Terminated)")
+        self.slave, self.time = slave, time
+        self.steps_done = 0
+        self.final_bus: list | None = None
+
+
+#: fmi2Status fmi2Discard, and fmi2StatusKind fmi2Terminated
+FMI2_DISCARD, FMI2_TERMINATED = 2, 3
+
+
 #: How the bench FMU's messages begin when its state leaves the paper's operating domain (logged
 #: with status fmi2Warning) and the model's validity (fmi2Error), docs/model.md §2.2.
 DOMAIN_PREFIX = "operating domain left: "
@@ -135,6 +152,29 @@ class Slave(Protocol):
     def terminate(self) -> None: ...
 
 
+#: The causalities whose start value a binding may set before initialisation (FMI 2.0 allows
+#: fmi2Set* on parameters and inputs in the instantiated state).
+BINDABLE = ("parameter", "input")
+
+
+def _set(fmu: FMU2Slave, var: Any, value: Any) -> None:
+    """Set ``var`` (of any FMI 2.0 type) to ``value`` through FMPy; a value of the wrong kind is a
+    ``ValueError`` naming it."""
+    vr = [var.valueReference]
+    if var.type == "Real":
+        fmu.setReal(vr, [float(value)])
+    elif var.type in ("Integer", "Enumeration"):
+        if isinstance(value, float) and not value.is_integer():
+            raise ValueError(f"{var.name}: {value!r} is not an integer")
+        fmu.setInteger(vr, [int(value)])
+    elif var.type == "Boolean":
+        fmu.setBoolean(vr, [bool(value)])
+    elif var.type == "String":
+        fmu.setString(vr, [str(value)])
+    else:
+        raise ValueError(f"{var.name}: variables of type {var.type} cannot be set")
+
+
 class FMUSlave:
     """An FMI 2.0 Co-Simulation FMU driven through FMPy's ``FMU2Slave``.
 
@@ -202,15 +242,14 @@ class FMUSlave:
             fmu.setupExperiment(startTime=start_time)
             for key, value in parameters.items():
                 var = self._vars.get(key)
-                if var is None or var.causality != "parameter":
-                    raise SlaveError(f"{self.name}: the FMU has no parameter {key!r}")
-                if var.type in ("Integer", "Enumeration"):
-                    fmu.setInteger([var.valueReference], [int(value)])
-                else:
-                    fmu.setReal([var.valueReference], [float(value)])
+                if var is None or var.causality not in BINDABLE:
+                    raise SlaveError(f"{self.name}: the FMU has no parameter or input {key!r}")
+                _set(fmu, var, value)
             fmu.enterInitializationMode()
         except SlaveError:
             raise
+        except ValueError as exc:
+            raise SlaveError(f"{self.name}: {exc}") from None
         except Exception as exc:
             raise SlaveError(f"{self.name}: initialisation failed: {self._why(exc)}") from None
 
@@ -271,7 +310,17 @@ class FMUSlave:
         try:
             self._fmu.doStep(currentCommunicationPoint=t, communicationStepSize=h)
         except Exception as exc:
+            if getattr(exc, "status", None) == FMI2_DISCARD and self.terminated():
+                raise SlaveTerminated(self.name, t) from None
             raise SlaveError(f"{self.name}: step at t = {t:.9g} s failed: {self._why(exc)}") from None
+
+    def terminated(self) -> bool:
+        """Whether the FMU says it ended the simulation (``fmi2GetBooleanStatus(fmi2Terminated)``),
+        asked after a step returned ``fmi2Discard``; an FMU that cannot say has not."""
+        try:
+            return self._fmu.getBooleanStatus(FMI2_TERMINATED)
+        except Exception:
+            return False
 
     def get_outputs(self) -> list[float]:
         return self._fmu.getReal(self._out_vr)
@@ -416,6 +465,68 @@ class PythonSlave:
         """Nothing to free."""
 
 
+class TypedFMUSlave(FMUSlave):
+    """An FMU whose exchanged variables may be of any FMI 2.0 type: Real, Integer, Enumeration,
+    Boolean, String. ``set_inputs`` and ``get_outputs`` take and give Python values in the order
+    of ``inputs`` and ``outputs`` (``float``, ``int``, ``bool``, ``str``), one FMI call per type
+    present. It runs on the reference loop only (the C kernel exchanges doubles), so a system
+    uses it only for the components that have a variable that is not Real."""
+
+    typed = True
+
+    def __init__(self, *args, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        self._in_groups = self._groups(self.inputs)
+        self._out_groups = self._groups(self.outputs)
+        self.types = {n: self._vars[n].type for n in (*self.inputs, *self.outputs)}
+
+    def _groups(self, names: Sequence[str]) -> list[tuple[str, list[int], list[int]]]:
+        """``(kind, positions, value references)`` per FMI type among ``names``."""
+        groups: dict[str, tuple[list[int], list[int]]] = {}
+        for position, name in enumerate(names):
+            var = self._vars[name]
+            kind = "Integer" if var.type == "Enumeration" else var.type
+            positions, refs = groups.setdefault(kind, ([], []))
+            positions.append(position)
+            refs.append(var.valueReference)
+        return [(kind, positions, refs) for kind, (positions, refs) in groups.items()]
+
+    def set_inputs(self, values: Sequence[Any]) -> None:
+        fmu = self._fmu
+        try:
+            for kind, positions, refs in self._in_groups:
+                given = [values[p] for p in positions]
+                if kind == "Real":
+                    fmu.setReal(refs, given)
+                elif kind == "Integer":
+                    fmu.setInteger(refs, [int(v) for v in given])
+                elif kind == "Boolean":
+                    fmu.setBoolean(refs, [bool(v) for v in given])
+                else:
+                    fmu.setString(refs, [str(v) for v in given])
+        except Exception as exc:
+            raise SlaveError(f"{self.name}: setting its inputs {list(values)} failed: {self._why(exc)}") from None
+
+    def get_outputs(self) -> list[Any]:
+        fmu = self._fmu
+        out: list[Any] = [None] * len(self.outputs)
+        try:
+            for kind, positions, refs in self._out_groups:
+                if kind == "Real":
+                    got: list[Any] = fmu.getReal(refs)
+                elif kind == "Integer":
+                    got = fmu.getInteger(refs)
+                elif kind == "Boolean":
+                    got = [bool(v) for v in fmu.getBoolean(refs)]
+                else:
+                    got = [v.decode("utf-8", errors="replace") if v is not None else "" for v in fmu.getString(refs)]
+                for p, v in zip(positions, got):
+                    out[p] = v
+        except Exception as exc:
+            raise SlaveError(f"{self.name}: reading its outputs failed: {self._why(exc)}") from None
+        return out
+
+
 class DirectFMUSlave(FMUSlave):
     """The same FMU as :class:`FMUSlave`, with the per-step calls made straight into its binary.
 
@@ -449,7 +560,10 @@ class DirectFMUSlave(FMUSlave):
             raise SlaveError(f"{self.name}: fmi2SetReal refused {list(values)}{self._last_message()}")
 
     def do_step(self, t: float, h: float) -> None:
-        if self._c_step(self._component, t, h, 1) > 1:
+        status = self._c_step(self._component, t, h, 1)
+        if status > 1:
+            if status == FMI2_DISCARD and self.terminated():
+                raise SlaveTerminated(self.name, t)
             raise SlaveError(f"{self.name}: step at t = {t:.9g} s failed{self._last_message()}")
 
     def get_outputs(self) -> list[float]:

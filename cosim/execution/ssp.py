@@ -47,7 +47,8 @@ from typing import Any
 from xml.sax.saxutils import quoteattr
 
 import numpy as np
-from fmpy import read_model_description
+from fmpy import platform as fmpy_platform
+from fmpy import read_model_description, sharedLibraryExtension
 
 from controller.compiled import MODE_CODES, POLICY_CODES, supports
 from controller.fmus import MEASURED, NOMINAL_KEYS, REFERENCE
@@ -55,12 +56,13 @@ from controller.laws import Continuous
 
 from ..fmus import build_all
 from ..scenario import Scenario
+from .algorithm import sequence as sequence_of
 from .folder import RunFolder
 from .master import Interrupted, Master
 from .recorder import MetricSums, TraceError, TraceWriter
 from .run import make_controller
 from .signals import StopSignals, hold_for_test
-from .slaves import DirectFMUSlave, SlaveError
+from .slaves import DirectFMUSlave, SlaveError, SlaveTerminated, TypedFMUSlave
 
 NS = {
     "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
@@ -90,7 +92,7 @@ class Component:
 
     name: str
     fmu: Path
-    parameters: dict[str, float | int] = field(default_factory=dict)
+    parameters: dict[str, float | int | bool | str] = field(default_factory=dict)
 
 
 def controller_parameters(scenario: Scenario) -> dict[str, float | int]:
@@ -200,7 +202,7 @@ def ssd_text(name: str, components: list[Component], connections: list[tuple[str
         f'  <ssd:DefaultExperiment startTime="0.0" stopTime="{duration!r}">',
         "    <ssd:Annotations>",
         f'      <ssc:Annotation type="{MASTER_ANNOTATION}">',
-        f'        <master xmlns="{MASTER_NS}" step="{step!r}" order="{order}"/>',
+        f'        <master xmlns="{MASTER_NS}" step="{step!r}" order="{order}" sequence="file"/>',
         "      </ssc:Annotation>",
         "    </ssd:Annotations>",
         "  </ssd:DefaultExperiment>",
@@ -304,6 +306,12 @@ class System:
     step: float | None
     order: str
     start_time: float = 0.0
+    #: ``file``: the components step in the file's order (this project's export: its controller
+    #: samples and holds its command, which no ModelStructure says); ``graph``: in the order the
+    #: connections and the FMUs' direct dependencies give (:func:`~cosim.execution.algorithm.sequence`)
+    sequence: str = "graph"
+    #: where the step came from, when the file gave one
+    step_from: str | None = None
 
 
 def read_ssd(ssd: Path, root: Path) -> System:
@@ -337,14 +345,14 @@ def read_ssd(ssd: Path, root: Path) -> System:
             for par in p.findall("ssd:ParameterValues/ssv:ParameterSet/ssv:Parameters/ssv:Parameter", NS):
                 value = next(iter(par), None)
                 kind = value.tag.split("}")[-1] if value is not None else "nothing"
-                if kind not in ("Real", "Integer", "Enumeration"):
+                if kind not in BINDING_KINDS:
                     raise SSPError(f"{where}: component {name!r}: parameter {par.get('name')!r}: {kind} values "
                                    "are not supported")
                 try:
-                    params[par.get("name", "")] = (float if kind == "Real" else int)(value.get("value", ""))
+                    params[par.get("name", "")] = _binding_value(kind, value.get("value"))
                 except ValueError:
                     raise SSPError(f"{where}: component {name!r}: parameter {par.get('name')!r}: "
-                                   f"{value.get('value')!r} is not a number") from None
+                                   f"{value.get('value')!r} is not a {kind} value") from None
         if any(c.name == name for c in components):
             raise SSPError(f"{where}: two components are named {name!r}")
         components.append(Component(name, fmu, params))
@@ -362,6 +370,7 @@ def read_ssd(ssd: Path, root: Path) -> System:
     duration = step = None
     start = 0.0
     order = "gauss-seidel"
+    sequence = "graph"
     if experiment is not None:
         start = _number(experiment, "startTime", where, "0")
         if experiment.get("stopTime") is not None:
@@ -379,11 +388,36 @@ def read_ssd(ssd: Path, root: Path) -> System:
             if order not in ORDERS:
                 raise SSPError(f"{where}: the master annotation's order must be one of {', '.join(ORDERS)} "
                                f"(got {order!r})")
-    return System(doc.get("name", ssd.parent.name), components, connections, duration, step, order, start)
+            # an annotation without one is this project's export from before it was written: file order
+            sequence = master.get("sequence", "file")
+            if sequence not in SEQUENCES:
+                raise SSPError(f"{where}: the master annotation's sequence must be one of {', '.join(SEQUENCES)} "
+                               f"(got {sequence!r})")
+    return System(doc.get("name", ssd.parent.name), components, connections, duration, step, order, start,
+                  sequence, "the master annotation" if step is not None else None)
+
+
+def _binding_value(kind: str, text: str | None) -> float | int | bool | str:
+    """The value of an ``ssv:<kind> value="text"`` binding; ``ValueError`` if it is not one."""
+    if text is None:
+        raise ValueError(kind)
+    if kind == "Real":
+        return float(text)
+    if kind in ("Integer", "Enumeration"):
+        return int(text)
+    if kind == "Boolean":
+        if text not in ("true", "false", "1", "0"):
+            raise ValueError(text)
+        return text in ("true", "1")
+    return text
 
 
 #: The stepping orders of docs/model.md §5.
 ORDERS = ("gauss-seidel", "jacobi")
+#: Where the components' stepping sequence comes from (:attr:`System.sequence`).
+SEQUENCES = ("graph", "file")
+#: The kinds of value an ``ssv:Parameter`` may hold here (SSP 1.0's, but the ``Binary`` and unit-only ones).
+BINDING_KINDS = ("Real", "Integer", "Enumeration", "Boolean", "String")
 #: Macro steps a run may have at most, as a scenario's (cosim.scenario.steps_problem).
 MAX_STEPS = 10**10
 
@@ -402,7 +436,8 @@ def _number(element: ET.Element, attribute: str, where: str, default: str | None
 
 @dataclass
 class SSPResult:
-    """What :func:`run_ssp` produced; ``status`` is ``ok``, ``failed`` or ``interrupted``."""
+    """What :func:`run_ssp` produced; ``status`` is ``ok``, ``terminated`` (an FMU ended the
+    simulation, metrics' ``terminated`` says which and when), ``failed`` or ``interrupted``."""
 
     trace: dict[str, np.ndarray]
     metrics: dict[str, Any]
@@ -412,7 +447,13 @@ class SSPResult:
 
     @property
     def ok(self) -> bool:
-        return self.status == "ok"
+        """The run went to its end: the stop time, or the time an FMU ended the simulation."""
+        return self.status in ("ok", "terminated")
+
+
+#: The trace's column type of each FMI type (a String column: Python ``str``, Parquet's string).
+COLUMN_TYPES: dict[str, Any] = {"Real": np.float64, "Integer": np.int32, "Enumeration": np.int32,
+                                "Boolean": np.bool_, "String": object}
 
 
 class SSPRecorder:
@@ -425,8 +466,13 @@ class SSPRecorder:
     first row). Memory is flat in the run length unless the trace is kept."""
 
     def __init__(self, signals: list[str], applied: list[str], order: str, step: float, nanosecond_grid: bool,
-                 path: Path | None = None, keep: bool = True, start_time: float = 0.0) -> None:
+                 path: Path | None = None, keep: bool = True, start_time: float = 0.0,
+                 types: list[str] | None = None) -> None:
         self.signals, self.order, self.step, self.start_time = signals, order, step, start_time
+        #: each signal's FMI type; all Real: ``trace.csv`` of doubles, else ``trace.parquet`` of
+        #: typed columns (:data:`COLUMN_TYPES`: CSV keeps no types and no String as it was)
+        self.types = list(types) if types is not None else ["Real"] * len(signals)
+        self.typed = any(t != "Real" for t in self.types)
         self.h_ns = round(step * 1e9) if nanosecond_grid else None
         self.keep = keep
         needed = ("controller.u", "bench.y", "reference.y_ref")
@@ -439,7 +485,8 @@ class SSPRecorder:
         self.rows = 0  # rows observed (the steps done)
         self._pending: tuple[np.ndarray, np.ndarray, np.ndarray | None] | None = None  # u, e, alpha of a chunk
         self._chunks: list[np.ndarray] = []
-        self.writer = TraceWriter(path, ("time", *signals), name="trace.csv") if path is not None else None
+        fmt, name = ("parquet", "trace.parquet") if self.typed else ("csv", "trace.csv")
+        self.writer = TraceWriter(path, ("time", *signals), fmt=fmt, name=name) if path is not None else None
 
     def _time(self, k0: int, n: int) -> np.ndarray:
         k = np.arange(k0, k0 + n)  # t_k = t_0 + k h, the master's time (the default experiment's startTime)
@@ -451,8 +498,15 @@ class SSPRecorder:
         if self.keep:
             self._chunks.append(bus.copy())
         if self.writer is not None and n:
-            self.writer.append([self._time(self.rows, n), *(np.ascontiguousarray(bus[:, j])
-                                                            for j in range(bus.shape[1]))])
+            self.writer.append([self._time(self.rows, n), *(self._column(bus[:, j], j) for j in range(bus.shape[1]))])
+
+    def _column(self, values: np.ndarray, j: int) -> np.ndarray:
+        """Signal ``j``'s values as the array of its type (the rows of a typed run are objects)."""
+        if not self.typed:
+            return np.ascontiguousarray(values)
+        kind = COLUMN_TYPES[self.types[j]]
+        return np.array(values.tolist(), dtype=kind) if kind is not object else np.array(
+            [str(v) for v in values], dtype=object)
 
     def observe_rows(self, rows: np.ndarray, n_bus: int) -> None:
         bus, inputs = rows[:, :n_bus], rows[:, n_bus:]
@@ -484,7 +538,8 @@ class SSPRecorder:
     def close(self, final_bus: list[float] | None) -> None:
         """The last row (the bus at ``t_N``, when the run completed) and the trace file closed;
         raises :class:`~cosim.execution.recorder.TraceError` if writing it failed."""
-        final = np.asarray(final_bus if final_bus is not None else [np.nan] * len(self.signals), dtype=float)
+        final = np.asarray(final_bus if final_bus is not None else [np.nan] * len(self.signals),
+                           dtype=object if self.typed else float)
         if self.paper:
             self._fold_pending(final[self._alpha] if self._alpha is not None else np.nan)
         try:
@@ -500,17 +555,21 @@ class SSPRecorder:
 
     def trace(self) -> dict[str, np.ndarray]:
         table = np.concatenate(self._chunks) if self._chunks else np.zeros((0, len(self.signals)))
-        return {"time": self._time(0, table.shape[0]), **{s: table[:, j] for j, s in enumerate(self.signals)}}
+        return {"time": self._time(0, table.shape[0]),
+                **{s: self._column(table[:, j], j) for j, s in enumerate(self.signals)}}
 
 
 def run_ssp(path: str | Path, out_dir: str | Path | None = None, *, duration: float | None = None,
             step: float | None = None, order: str | None = None, timing: bool = False,
             exchange_in_initialization: bool = False, nanosecond_grid: bool = False,
-            keep_trace: bool = True) -> SSPResult:
+            keep_trace: bool = True, sequence: str | None = None) -> SSPResult:
     """Run the SSP archive (or the folder holding ``SystemStructure.ssd``) ``path``.
 
     ``duration``, ``step`` and ``order`` default to the file's default experiment and master
-    annotation (step: required from one or the other). ``exchange_in_initialization``: set the
+    annotation; without a step there, the step every FMU's DefaultExperiment gives, if they agree.
+    ``sequence``: ``graph`` or ``file``, the order the components step in (default: the file's
+    annotation, ``graph`` without one; see :class:`System`). A bare ``.ssd`` (its FMUs beside
+    it) and a folder holding ``SystemStructure.ssd`` run too. ``exchange_in_initialization``: set the
     connected inputs in initialisation mode too, as libcosim does (see
     :attr:`~cosim.execution.master.Master.exchange_in_initialization`); by default they are
     first set after ``fmi2ExitInitializationMode``, as in the native run. ``nanosecond_grid``:
@@ -528,16 +587,20 @@ def run_ssp(path: str | Path, out_dir: str | Path | None = None, *, duration: fl
         work = Path(tempfile.mkdtemp(prefix="cosim-ssp-"))
         stack.callback(shutil.rmtree, work, ignore_errors=True)
         system = _read(path, work)
-        master, n_steps = _system_master(system, path, duration, step, order, timing, exchange_in_initialization,
-                                         nanosecond_grid)
+        master, n_steps, details = _system_master(system, path, duration, step, order, timing,
+                                                  exchange_in_initialization, nanosecond_grid, sequence)
         folder = stack.enter_context(RunFolder(out_dir)) if out_dir is not None else None
-        return _run_system(system, master, n_steps, folder, stop, keep_trace)
+        return _run_system(system, master, n_steps, folder, stop, keep_trace, details)
 
 
 def _read(path: Path, work: Path) -> System:
-    """The system of the archive ``path``, unpacked into ``work`` (or of the folder ``path``)."""
+    """The system of the archive ``path``, unpacked into ``work`` (or of the folder ``path``
+    holding ``SystemStructure.ssd``, or of the bare ``.ssd`` file ``path``, its FMUs beside it)."""
+    ssd_name = "SystemStructure.ssd"
     if path.is_dir():
         root = path
+    elif path.suffix.lower() == ".ssd" and path.is_file():
+        root, ssd_name = path.parent, path.name
     else:
         try:
             with zipfile.ZipFile(path) as zf:
@@ -561,7 +624,7 @@ def _read(path: Path, work: Path) -> System:
                 raise SSPError(f"{path}: with the FMUs inside it, unpacks to more than the "
                                f"{MAX_UNPACKED_BYTES / 1e9:.3g} GB an SSP archive may hold "
                                f"({inner.relative_to(root)} alone holds {size / 1e9:.3g} GB)")
-    ssd = root / "SystemStructure.ssd"
+    ssd = root / ssd_name
     if not ssd.is_file():
         raise SSPError(f"{path}: no SystemStructure.ssd")
     try:
@@ -576,16 +639,140 @@ def unpacked_bytes(archive: Path) -> int:
         return sum(info.file_size for info in zf.infolist())
 
 
+#: The FMI 2.0 types; a connection joins two variables of one type.
+FMI_TYPES = ("Real", "Integer", "Boolean", "String", "Enumeration")
+
+
+@dataclass
+class FMUInfo:
+    """What the master needs of one component's FMU, read from its ``modelDescription.xml``."""
+
+    variables: dict[str, Any]  #: name -> FMPy's ScalarVariable
+    #: output name -> the inputs it depends on directly (ModelStructure/Outputs; an output whose
+    #: ``dependencies`` attribute is absent depends on every input, FMI 2.0 §2.2.8)
+    depends: dict[str, set[str]]
+    step_size: float | None  #: its DefaultExperiment stepSize, if it gives one
+
+
+def _fmu_info(path: Path, comp: Component) -> FMUInfo:
+    """Check that ``comp``'s FMU is one this master can run (an FMI 2.0 Co-Simulation FMU with a
+    binary for this platform, no entry outside its folder) and read it; :class:`SSPError` in one
+    line naming the archive, the component and what is wrong otherwise."""
+    where = f"{path}: component {comp.name!r} ({comp.fmu.name})"
+    try:
+        with zipfile.ZipFile(comp.fmu) as zf:
+            names = zf.namelist()
+            text = zf.read("modelDescription.xml") if "modelDescription.xml" in names else None
+    except (zipfile.BadZipFile, OSError) as exc:
+        raise SSPError(f"{where}: not an FMU archive: {exc}") from None
+    for entry in names:
+        if entry.startswith(("/", "\\")) or ".." in Path(entry).parts or (len(entry) > 1 and entry[1] == ":"):
+            raise SSPError(f"{where}: the entry {entry!r} is outside the FMU's folder (an absolute path or '..')")
+    if text is None:
+        raise SSPError(f"{where}: no modelDescription.xml")
+    try:
+        root = ET.fromstring(text)
+    except ET.ParseError as exc:
+        raise SSPError(f"{where}: modelDescription.xml is not XML: {exc}") from None
+    version = root.get("fmiVersion", "")
+    if root.tag == "fmiModelDescription" and version.startswith("1."):
+        raise SSPError(f"{where}: an FMI {version} FMU; this master runs FMI 2.0 Co-Simulation FMUs")
+    if version.startswith("3."):
+        raise SSPError(f"{where}: an FMI {version} FMU; this master runs FMI 2.0 Co-Simulation FMUs")
+    if root.tag != "fmiModelDescription" or version != "2.0":
+        raise SSPError(f"{where}: modelDescription.xml is not an FMI 2.0 model description "
+                       f"(root {root.tag!r}, fmiVersion {version!r})")
+    if root.find("CoSimulation") is None:
+        kind = ("Model Exchange only" if root.find("ModelExchange") is not None
+                else "neither Co-Simulation nor Model Exchange")
+        raise SSPError(f"{where}: the FMU is {kind}; this master runs FMI 2.0 Co-Simulation FMUs")
+    try:
+        md = read_model_description(str(comp.fmu))
+    except Exception as exc:  # FMPy's checks of the description: one line of them
+        first = " ".join(str(exc).split())
+        raise SSPError(f"{where}: invalid modelDescription.xml: {first[:300]}") from None
+    binary = f"binaries/{fmpy_platform}/{md.coSimulation.modelIdentifier}{sharedLibraryExtension}"
+    if binary not in names:
+        present = sorted({n.split("/")[1] for n in names if n.startswith("binaries/") and n.count("/") >= 2
+                          and n.split("/")[1]})
+        has = f"it has binaries for {', '.join(present)} only" if present else "it has no binaries"
+        raise SSPError(f"{where}: no {binary} for this platform ({fmpy_platform}); {has}")
+    variables = {v.name: v for v in md.modelVariables}
+    inputs = {v.name for v in md.modelVariables if v.causality == "input"}
+    depends = {v.name: set(inputs) for v in md.modelVariables if v.causality == "output"}
+    for unknown in md.outputs:
+        if unknown.dependencies is not None:
+            depends[unknown.variable.name] = {d.name for d in unknown.dependencies if d.name in inputs}
+    experiment = md.defaultExperiment
+    step_size = float(experiment.stepSize) if experiment is not None and experiment.stepSize else None
+    return FMUInfo(variables, depends, step_size)
+
+
+def _default_step(path: Path, infos: dict[str, FMUInfo]) -> float:
+    """The step every FMU's DefaultExperiment gives, when they agree; :class:`SSPError` otherwise."""
+    given = {name: info.step_size for name, info in infos.items()}
+    if any(v is None for v in given.values()):
+        missing = ", ".join(n for n, v in given.items() if v is None)
+        raise SSPError(f"{path}: no communication step: give --step (the file has no master annotation of this "
+                       f"project and no DefaultExperiment stepSize in {missing})")
+    if len(set(given.values())) > 1:
+        listed = ", ".join(f"{n} {v!r} s" for n, v in given.items())
+        raise SSPError(f"{path}: no communication step: give --step (the FMUs' DefaultExperiment stepSize "
+                       f"differ: {listed})")
+    return next(iter(given.values()))
+
+
+def _loop(components: list[str], connections, infos: dict[str, FMUInfo]) -> list[str] | None:
+    """An algebraic loop of the system, as the variables around it (``comp.var``, the first again
+    at the end), or ``None``: a cycle of connections and direct dependencies (output <- input)."""
+    edges: dict[str, list[str]] = {}
+    for a, o, b, i in connections:
+        edges.setdefault(f"{a}.{o}", []).append(f"{b}.{i}")
+    for name in components:
+        for out, inputs in infos[name].depends.items():
+            for inp in sorted(inputs):
+                edges.setdefault(f"{name}.{inp}", []).append(f"{name}.{out}")
+    state: dict[str, int] = {}  # 1 on the path, 2 done
+    path: list[str] = []
+
+    def visit(node: str) -> list[str] | None:
+        state[node] = 1
+        path.append(node)
+        for nxt in edges.get(node, ()):
+            if state.get(nxt) == 1:
+                return [*path[path.index(nxt):], nxt]
+            if nxt not in state and (found := visit(nxt)) is not None:
+                return found
+        path.pop()
+        state[node] = 2
+        return None
+
+    for node in list(edges):
+        if node not in state and (found := visit(node)) is not None:
+            return found
+    return None
+
+
 def _system_master(system: System, path: Path, duration, step, order, timing, exchange_in_initialization,
-                   nanosecond_grid) -> tuple[Master, int]:
-    """The system's components as slaves of the project's master, wired; and its steps."""
+                   nanosecond_grid, sequence=None) -> tuple[Master, int, dict[str, Any]]:
+    """The system's components as slaves of the project's master, wired; its steps; and what the
+    run's metrics say of them: where the step came from, the sequence and the outputs' types."""
+    names = [c.name for c in system.components]
+    for a, o, b, i in system.connections:
+        for element in (a, b):
+            if element not in names:
+                raise SSPError(f"{path}: connection {a}.{o} -> {b}.{i}: no component {element!r}")
+    infos = {c.name: _fmu_info(path, c) for c in system.components}
+    step_from = "--step" if step is not None else system.step_from
     duration = duration if duration is not None else system.duration
     step = step if step is not None else system.step
     order = order or system.order
     for name, value in (("step", step), ("duration", duration)):
         if value is not None and not math.isfinite(value):
             raise SSPError(f"{path}: the {name} must be finite (got {value})")
-    if step is None or not step > 0:
+    if step is None:
+        step, step_from = _default_step(path, infos), "the FMUs' DefaultExperiment stepSize"
+    if not step > 0:
         raise SSPError(f"{path}: no communication step: give --step (the file's master annotation has none)")
     if duration is None or not duration > 0:
         raise SSPError(f"{path}: no duration: give --duration (the file has no ssd:DefaultExperiment stopTime)")
@@ -597,59 +784,94 @@ def _system_master(system: System, path: Path, duration, step, order, timing, ex
     n_steps = round(duration / step)
     if abs(n_steps * step - duration) > 1e-9 * duration:
         raise SSPError(f"{path}: the step {step!r} s does not divide the duration {duration!r} s")
-    names = [c.name for c in system.components]
+    rule = sequence or system.sequence
+    if rule not in SEQUENCES:
+        raise SSPError(f"{path}: the sequence must be one of {', '.join(SEQUENCES)} (got {rule!r})")
+    sources: dict[str, dict[str, str]] = {}
     for a, o, b, i in system.connections:
-        for element in (a, b):
-            if element not in names:
-                raise SSPError(f"{path}: connection {a}.{o} -> {b}.{i}: no component {element!r}")
-    sources = {}
+        start, end = infos[a].variables.get(o), infos[b].variables.get(i)
+        for comp, var_name, var, causality in ((a, o, start, "output"), (b, i, end, "input")):
+            if var is None or var.causality != causality:
+                raise SSPError(f"{path}: connection {a}.{o} -> {b}.{i}: {var_name!r} is not an {causality} of "
+                               f"{comp}'s FMU")
+        if start.type != end.type:
+            raise SSPError(f"{path}: connection {a}.{o} -> {b}.{i}: {a}.{o} is {start.type}, {b}.{i} is {end.type}")
+        if i in sources.get(b, {}):
+            raise SSPError(f"{path}: input {b}.{i} has two connections")
+        sources.setdefault(b, {})[i] = f"{a}.{o}"
+    for comp in system.components:
+        for key in comp.parameters:
+            var = infos[comp.name].variables.get(key)
+            if var is None or var.causality not in ("parameter", "input"):
+                raise SSPError(f"{path}: component {comp.name!r}: the binding {key!r} is not a parameter or an "
+                               f"input of {comp.fmu.name}")
+    loop = _loop(names, system.connections, infos)
+    if loop is not None:
+        raise SSPError(f"{path}: an algebraic loop (each output depends directly on the input before it): "
+                       f"{' -> '.join(loop)}; this master does not iterate on loops (docs/model.md §5)")
     slaves = []
     for comp in system.components:
-        variables = _variables(comp.fmu)
+        variables = infos[comp.name].variables
         connected = {o for a, o, _, _ in system.connections if a == comp.name}
-        # every Real output is traced, the connected ones and the others (the controller's alpha)
-        outs = tuple(v.name for v in variables.values() if v.causality == "output" and v.type == "Real")
+        # every output is traced, the connected ones and the others (the controller's alpha)
+        outs = tuple(v.name for v in variables.values() if v.causality == "output")
         outs += tuple(sorted(connected - set(outs)))
         ins = tuple(i for _, _, b, i in system.connections if b == comp.name)
-        for var_name, causality in [*((n, "output") for n in outs), *((n, "input") for n in ins)]:
-            var = variables.get(var_name)
-            if var is None or var.causality != causality or var.type != "Real":
-                raise SSPError(f"{path}: component {comp.name!r}: {var_name!r} is not a Real {causality} "
-                               f"of {comp.fmu.name}")
-        for a, o, b, i in system.connections:
-            if b == comp.name:
-                if i in sources.get(comp.name, {}):
-                    raise SSPError(f"{path}: input {comp.name}.{i} has two connections")
-                sources.setdefault(comp.name, {})[i] = f"{a}.{o}"
-        slaves.append(DirectFMUSlave(comp.fmu, comp.name, inputs=ins, outputs=outs))
+        typed = any(variables[n].type != "Real" for n in (*outs, *ins))
+        kind = TypedFMUSlave if typed else DirectFMUSlave
+        slaves.append(kind(comp.fmu, comp.name, inputs=ins, outputs=outs))
+    needs: dict[str, set[str]] = {}
+    prefers: dict[str, set[str]] = {}
+    for a, _, b, i in system.connections:
+        if a == b:
+            continue
+        direct = any(i in inputs for inputs in infos[b].depends.values())
+        (needs if direct else prefers).setdefault(b, set()).add(a)
+    steps_in = names if rule == "file" else sequence_of(names, needs, prefers)
+    # Jacobi: a slave set before a source resolved an output of direct feedthrough is set again;
+    # not in the file's order, which steps as written (libcosim's one step of delay, docs/model.md §5)
+    position = {n: k for k, n in enumerate(steps_in)}
+    again = () if rule == "file" else tuple(n for n in steps_in if any(
+        position[a] > position[n] and infos[a].depends.get(o) for a, o, b, _ in system.connections if b == n))
     master = Master(step=step, order=order, start_time=system.start_time, settle=True, timing=timing,
-                    exchange_in_initialization=exchange_in_initialization, nanosecond_grid=nanosecond_grid)
+                    exchange_in_initialization=exchange_in_initialization, nanosecond_grid=nanosecond_grid,
+                    sequence=list(steps_in), again=again)
     for slave in slaves:
         master.add_slave(slave)
     for a, o, b, i in system.connections:
         master.connect(f"{a}.{o}", f"{b}.{i}")
-    return master, n_steps
+    details = {"step_from": step_from, "sequence": list(steps_in), "sequence_from": rule,
+               "types": {f"{s.name}.{o}": infos[s.name].variables[o].type for s in slaves for o in s.outputs}}
+    return master, n_steps, details
 
 
 def _run_system(system: System, master: Master, n_steps: int, folder: RunFolder | None, stop: StopSignals,
-                keep_trace: bool) -> SSPResult:
+                keep_trace: bool, details: dict[str, Any]) -> SSPResult:
     """The run, its trace streamed and its metrics written, however it ends."""
     names = [c.name for c in system.components]
     applied = [f"{s.name}.{i}" for s in master.slaves for i in s.inputs]
     running = {"status": "running", "system": system.name, "pid": os.getpid(), "steps_planned": n_steps}
+    types = [details["types"].get(n, "Real") for n in master.signals]
+    trace_name = "trace.csv" if all(t == "Real" for t in types) else "trace.parquet"
     try:
         part = None
         if folder is not None:
             folder.start({}, running)
-            part = folder.temporary("trace.csv")
+            part = folder.temporary(trace_name)
         recorder = SSPRecorder(list(master.signals), applied, master.order, master.step, master.nanosecond_grid,
-                               part, keep_trace, start_time=master.start_time)
+                               part, keep_trace, start_time=master.start_time, types=types)
     except OSError as exc:
         raise folder.error(exc) from None
     status, error, stage = "ok", None, "stepping"
+    final_bus: list | None = None
+    ended: dict[str, Any] | None = None
     hold_for_test("setup", stop)
     try:
         master.run(n_steps, {c.name: c.parameters for c in system.components}, observers=[recorder], stop=stop)
+        final_bus = master.final_bus
+    except SlaveTerminated as exc:  # the FMU ended the simulation: a clean end, at that time
+        status, final_bus = "terminated", exc.final_bus
+        ended = {"component": exc.slave, "time": exc.time}
     except Interrupted as exc:
         status, error = "interrupted", str(exc)
     except TraceError:
@@ -662,23 +884,29 @@ def _run_system(system: System, master: Master, n_steps: int, folder: RunFolder 
     steps = recorder.rows
     trace_failed = False
     try:
-        recorder.close(master.final_bus if status == "ok" else None)
+        recorder.close(final_bus if status in ("ok", "terminated") else None)
     except TraceError as exc:  # a full disk: the file keeps its whole rows, no metrics over them
         trace_failed = True
         status, stage = "failed", "writing the trace"
         error = f"{error}; {exc}" if error else str(exc)
         steps = min(steps, exc.rows)  # the rows in the file
-    if stop.signal is not None and status == "ok":  # it came after the last step
+    if stop.signal is not None and status in ("ok", "terminated"):  # it came after the last step
         status, stage = "interrupted", "writing the trace"
         error = (f"interrupted by {stop.name} after the last step, while the trace was written; "
                  f"all {steps} steps are in it")
     metrics: dict[str, Any] = {
         **({} if trace_failed else recorder.metrics()),
         "status": status, "error": error, "steps": steps, "steps_planned": n_steps, "order": master.order,
-        "step": master.step, "system": system.name, "components": names,
+        "step": master.step, "step_from": details["step_from"], "system": system.name, "components": names,
+        "sequence": details["sequence"], "sequence_from": details["sequence_from"],
         "exchange_in_initialization": master.exchange_in_initialization, "nanosecond_grid": master.nanosecond_grid,
+        "trace": trace_name,
     }
-    if status != "ok":
+    if trace_name != "trace.csv":
+        metrics["types"] = {n: t for n, t in zip(master.signals, types) if t != "Real"}
+    if ended is not None:
+        metrics["terminated"] = ended
+    if status not in ("ok", "terminated"):
         metrics["stopped_while"] = stage
     if master.timing:
         metrics["timings_s"] = dict(master.timings)
@@ -686,10 +914,10 @@ def _run_system(system: System, master: Master, n_steps: int, folder: RunFolder 
     trace = recorder.trace()
     if folder is not None:
         if part is not None:
-            folder.keep(part, "trace.csv")
+            folder.keep(part, trace_name)
         reason = folder.finish(metrics)
         if reason is not None:
-            if status == "ok":
+            if status in ("ok", "terminated"):
                 status = metrics["status"] = "failed"
             error = metrics["error"] = f"{error}; {reason}" if error else reason
     return SSPResult(trace, metrics, status, error, signal=stop.signal)

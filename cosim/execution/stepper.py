@@ -29,7 +29,7 @@ from controller.base import Controller, ControlOutput, Measurement, Reference
 from controller.reference import Chunks
 
 from .algorithm import CONTROL, GET, RECORD, SET, SOURCES, STEP, Op, step_times
-from .slaves import Slave, SlaveError
+from .slaves import Slave, SlaveError, SlaveTerminated
 
 #: ``between(k)``: the master's look after step ``k`` (a message that stops the run, a signal),
 #: the exception to stop with, or ``None`` to go on.
@@ -89,6 +89,9 @@ class System:
     t0: float
     h: float
     nanosecond_grid: bool = False
+    #: some slave exchanges values that are not doubles (Integer, Boolean, String): the rows are
+    #: arrays of Python objects (the reference loop only, :class:`~cosim.execution.slaves.TypedFMUSlave`)
+    typed: bool = False
 
     @property
     def row_len(self) -> int:
@@ -177,6 +180,9 @@ class PythonStepper:
                 rows.append(recorded + list(chain.from_iterable(applied)))
                 if (failure := between(k)) is not None:
                     return self._rows(rows), failure
+        except SlaveTerminated as exc:  # a slave ended the simulation at t_k: the run ends there
+            exc.steps_done, exc.final_bus = k, recorded[: s.n_bus]
+            return self._rows(rows), exc
         except Exception as exc:  # a slave's or the controller's: the steps before it are kept
             if isinstance(exc, SlaveError | ControllerError) and not hasattr(exc, "steps_done"):
                 exc.steps_done = k  # type: ignore[attr-defined]
@@ -197,4 +203,5 @@ class PythonStepper:
         return out
 
     def _rows(self, rows: list[list[float]]) -> np.ndarray:
-        return np.array(rows, dtype=float) if rows else np.zeros((0, self.system.row_len))
+        dtype = object if self.system.typed else float
+        return np.array(rows, dtype=dtype) if rows else np.zeros((0, self.system.row_len), dtype=dtype)

@@ -1,4 +1,4 @@
-"""SSP 1.0 systems: the paper experiment exported as one, and any SSP of FMI 2.0 CS FMUs run.
+"""SSP 1.0 systems: the paper experiment exported as one, and SSPs of FMI 2.0 CS FMUs run.
 
 :func:`export_ssp` writes a scenario as an SSP 1.0 archive: ``SystemStructure.ssd`` with four
 components (the controller, the load PID, the bench and the references, in that order), their
@@ -6,15 +6,21 @@ connections (docs/model.md §5) and the scenario's parameter values bound inline
 under ``resources/``. The master's settings (step, order) go into an annotation of the default
 experiment (``org.pneumatic-cosim.master``); other tools ignore it.
 
-:func:`run_ssp` runs any SSP whose components are FMI 2.0 Co-Simulation FMUs with the project's
-master and its C kernel (:mod:`cosim.execution.master`): components in the order of the file,
-Gauss-Seidel or Jacobi, every connection a copy of a Real output into a Real input, the bound
-parameters set before initialisation. Into its output folder, a
-:class:`~cosim.execution.folder.RunFolder` as a scenario run's (locked, ``metrics.json`` on every
-ending), it streams ``trace.csv`` (:class:`SSPRecorder`), one row per communication point
-``t_0 .. t_N`` of every connected output as it is on the bus at that time, and writes
-``metrics.json`` (docs/model.md §5's metrics when the system has a ``controller.u`` wired into a
-bench ``u``, a ``y`` and a ``y_ref``).
+:func:`run_ssp` runs an SSP of FMI 2.0 Co-Simulation FMUs (an archive, its unpacked folder or a
+bare ``.ssd``) with the project's master (:mod:`cosim.execution.master`), as docs/model.md §5
+("Another tool's SSP") states: each FMU checked first (:func:`_fmu_info`: FMI 2.0, Co-Simulation,
+a binary for this platform, no entry outside it); connections of any FMI 2.0 type, one type at both
+ends; the components stepped in the sequence of the connections and the FMUs' direct dependencies
+(``graph``; this project's export keeps its file order, ``file``), Gauss-Seidel or Jacobi;
+algebraic loops refused (:func:`_loop`); the bound parameters and input start values set before
+initialisation; the step from the FMUs' default experiments when the file gives none. Into its
+output folder, a :class:`~cosim.execution.folder.RunFolder` as a scenario run's (locked,
+``metrics.json`` on every ending), it streams the trace (:class:`SSPRecorder`), one row per
+communication point ``t_0 .. t_N`` of every output as it is on the bus at that time: ``trace.csv``
+when every signal is Real (the C kernel steps such a system), ``trace.parquet`` of typed columns
+otherwise (the reference loop steps it); and writes ``metrics.json`` (docs/model.md §5's metrics
+when the system has a ``controller.u`` wired into a bench ``u``, a ``y`` and a ``y_ref``; the step
+and the sequence taken; an FMU's end of the simulation, ``terminated``).
 
 Why the exported order reproduces the native run bit for bit: the controller FMU samples its
 inputs when it steps (or when they are set, for the direct feedthrough) and holds its command
@@ -732,24 +738,24 @@ def _loop(components: list[str], connections, infos: dict[str, FMUInfo]) -> list
         for out, inputs in infos[name].depends.items():
             for inp in sorted(inputs):
                 edges.setdefault(f"{name}.{inp}", []).append(f"{name}.{out}")
-    state: dict[str, int] = {}  # 1 on the path, 2 done
-    path: list[str] = []
-
-    def visit(node: str) -> list[str] | None:
-        state[node] = 1
-        path.append(node)
-        for nxt in edges.get(node, ()):
-            if state.get(nxt) == 1:
+    done: set[str] = set()
+    for root in list(edges):
+        if root in done:
+            continue
+        path, on_path, todo = [root], {root}, [iter(edges.get(root, ()))]  # depth first, without recursion
+        while todo:
+            nxt = next(todo[-1], None)
+            if nxt is None:  # every edge from the last node followed: no loop through it
+                node = path.pop()
+                done.add(node)
+                on_path.discard(node)
+                todo.pop()
+            elif nxt in on_path:
                 return [*path[path.index(nxt):], nxt]
-            if nxt not in state and (found := visit(nxt)) is not None:
-                return found
-        path.pop()
-        state[node] = 2
-        return None
-
-    for node in list(edges):
-        if node not in state and (found := visit(node)) is not None:
-            return found
+            elif nxt not in done:
+                path.append(nxt)
+                on_path.add(nxt)
+                todo.append(iter(edges.get(nxt, ())))
     return None
 
 

@@ -190,6 +190,21 @@ def test_ssp_run_equals_the_native_run_bit_for_bit(fmus, tmp_path, order, sensin
         assert native.metrics[key] == ssp.metrics[key], key
 
 
+def test_the_exported_system_steps_in_its_file_order_on_the_c_kernel(exported, tmp_path):
+    """The export keeps its order (its controller samples and holds, which no ModelStructure says;
+    docs/model.md §5) and every signal is Real: trace.csv, and the C kernel steps it."""
+    system = ssp._read(exported, tmp_path)
+    master, _, details = ssp._system_master(system, exported, None, None, None, False, False, False)
+    assert master.uses_native() and master.again == ()
+    assert system.sequence == "file" and details["sequence"] == ["controller", "load_pid", "bench", "reference"]
+    assert details["sequence_from"] == "file" and set(details["types"].values()) == {"Real"}
+    graph = ssp._system_master(system, exported, None, None, None, False, False, False, "graph")[2]
+    assert graph["sequence"] == ["reference", "bench", "controller", "load_pid"]  # what the graph alone gives
+    result = run_ssp(exported, tmp_path / "out")
+    assert result.metrics["trace"] == "trace.csv" and "types" not in result.metrics
+    assert result.metrics["step_from"] == "the master annotation"
+
+
 @pytest.mark.slow
 def test_the_paper_run_with_its_noise_equals_its_ssp_export_bit_for_bit(fmus, tmp_path):
     """The shipped paper switching scenario, 60 s with its sensor noise: the controller FMU and the

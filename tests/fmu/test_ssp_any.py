@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import json
 import os
-import re
 import shutil
 import subprocess
 import sys
@@ -97,6 +96,23 @@ def test_an_input_start_value_is_bound_like_a_parameter(fmus, tmp_path):
     assert np.all(result.trace["gain.y"] == 2.0 * 3.0 + 0.5)
 
 
+def test_boolean_and_string_inputs_take_their_bound_start_values(fmus, tmp_path):
+    path = toys.ssp(tmp_path / "bound.ssp", {"through": fmus["Passthrough"]}, [],
+                    {"through": {"b_in": ("Boolean", "true"), "s_in": ("String", "bound text"),
+                                 "e_in": ("Enumeration", 2), "n_in": ("Integer", -7)}})
+    result = run_ssp(path)
+    assert result.ok, result.error
+    t = result.trace
+    assert set(t["through.b_out"].tolist()) == {True} and set(t["through.s_out"].tolist()) == {"bound text"}
+    assert set(t["through.e_out"].tolist()) == {2} and set(t["through.n_out"].tolist()) == {-7}
+
+
+def test_a_binding_of_a_variable_that_cannot_be_bound_is_one_line(fmus, tmp_path):
+    path = toys.ssp(tmp_path / "bad.ssp", {"gain": fmus["Gain"]}, [], {"gain": {"y": ("Real", 1.0)}})
+    with pytest.raises(SSPError, match=r"bad\.ssp: component 'gain': the binding 'y' is not a parameter or an input"):
+        run_ssp(path)
+
+
 def test_a_component_without_outputs_runs(fmus, tmp_path):
     path = toys.ssp(tmp_path / "sink.ssp", {"sink": fmus["Sink"], "decay": fmus["Decay"]},
                     [("decay", "x", "sink", "u")])
@@ -150,8 +166,7 @@ def test_an_algebraic_loop_is_refused_in_one_line_naming_it(fmus, tmp_path, comp
     done = cosim("run", str(path), "--out", "out", cwd=tmp_path)
     assert done.returncode == 2, done.stderr
     lines = done.stderr.splitlines()
-    assert len(lines) == 1 and "loop.ssp: an algebraic loop" in lines[0], lines
-    assert re.sub(r"^.*loop \(.*?\): ", "", lines[0]).startswith(loop) or loop in lines[0]
+    assert len(lines) == 1 and "loop.ssp: an algebraic loop" in lines[0] and f": {loop};" in lines[0], lines
     assert not (tmp_path / "out").exists()
 
 

@@ -522,10 +522,11 @@ class SSPRecorder:
         self.rows += rows.shape[0]
         if not self.paper:
             return
-        alpha = None if self._alpha is None else np.ascontiguousarray(bus[:, self._alpha])
+        # (dtype=float: a typed system's rows are objects; a run of doubles keeps its bits)
+        alpha = None if self._alpha is None else np.ascontiguousarray(bus[:, self._alpha], dtype=float)
         self._fold_pending(alpha[0] if alpha is not None else np.nan)
-        u = np.ascontiguousarray(inputs[:, self._u])
-        e = np.ascontiguousarray(bus[:, self._y] - bus[:, self._y_ref])
+        u = np.ascontiguousarray(inputs[:, self._u], dtype=float)
+        e = np.ascontiguousarray(bus[:, self._y] - bus[:, self._y_ref], dtype=float)
         self._pending = (u, e, alpha)
 
     def _fold_pending(self, next_alpha: float) -> None:

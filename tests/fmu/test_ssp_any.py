@@ -146,7 +146,7 @@ def test_a_feedthrough_chain_written_backwards_runs_as_written_forwards(fmus, tm
     # the integrator sums the chain's output over each step (Gauss-Seidel: at t_{k+1}, Jacobi: at t_k)
     x = t["second.y"]
     steps = x[1:] if order == "gauss-seidel" else x[:-1]
-    assert np.allclose(t["sum.x"][1:], np.cumsum(0.1 * steps), rtol=0, atol=1e-12)
+    assert np.array_equal(t["sum.x"][1:], np.cumsum(0.1 * steps))  # x += h u, summed in the same order
 
 
 def test_the_file_order_is_kept_when_asked(fmus, tmp_path):
@@ -168,6 +168,20 @@ def test_an_algebraic_loop_is_refused_in_one_line_naming_it(fmus, tmp_path, comp
     lines = done.stderr.splitlines()
     assert len(lines) == 1 and "loop.ssp: an algebraic loop" in lines[0] and f": {loop};" in lines[0], lines
     assert not (tmp_path / "out").exists()
+
+
+def test_an_output_without_declared_dependencies_depends_on_every_input(fmus, tmp_path):
+    """FMI 2.0 §2.2.8: no ``dependencies`` attribute, every input; so a gain declaring none is a loop
+    wired to itself, and a chain written backwards is still put in order."""
+    undeclared = toys.Toy("Undeclared", tuple(toys.Var(v.name, v.type, v.causality, v.start, None)
+                                              if v.causality == "output" else v for v in toys.GAIN.variables),
+                          calc=toys.GAIN.calc)
+    fmu = toys.build(undeclared, tmp_path)
+    looped = toys.ssp(tmp_path / "self.ssp", {"gain": fmu}, [("gain", "y", "gain", "u")])
+    with pytest.raises(SSPError, match=r"an algebraic loop .*: gain\.y -> gain\.u -> gain\.y;"):
+        run_ssp(looped)
+    backward = toys.ssp(tmp_path / "back.ssp", {"second": fmu, "first": fmu, "decay": fmus["Decay"]}, CHAIN[:2])
+    assert run_ssp(backward).metrics["sequence"] == ["decay", "first", "second"]
 
 
 def test_a_cycle_through_a_component_without_feedthrough_is_no_loop(fmus, tmp_path):

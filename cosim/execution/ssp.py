@@ -715,6 +715,18 @@ def _fmu_info(path: Path, comp: Component) -> FMUInfo:
     return FMUInfo(variables, depends, step_size)
 
 
+def _fits(kind: str, value: object) -> bool:
+    """Whether a binding's ``value`` (:func:`_binding_value`'s) can set a variable of FMI type
+    ``kind``: a number a Real, an integer an Integer or Enumeration (an integral Real too), a
+    Boolean a Boolean, a String a String."""
+    if kind == "Real":
+        return isinstance(value, int | float) and not isinstance(value, bool)
+    if kind in ("Integer", "Enumeration"):
+        return (isinstance(value, int) and not isinstance(value, bool)) or (
+            isinstance(value, float) and value.is_integer())
+    return isinstance(value, bool) if kind == "Boolean" else isinstance(value, str)
+
+
 def _default_step(path: Path, infos: dict[str, FMUInfo]) -> float:
     """The step every FMU's DefaultExperiment gives, when they agree; :class:`SSPError` otherwise."""
     given = {name: info.step_size for name, info in infos.items()}
@@ -807,11 +819,14 @@ def _system_master(system: System, path: Path, duration, step, order, timing, ex
             raise SSPError(f"{path}: input {b}.{i} has two connections")
         sources.setdefault(b, {})[i] = f"{a}.{o}"
     for comp in system.components:
-        for key in comp.parameters:
+        for key, value in comp.parameters.items():
             var = infos[comp.name].variables.get(key)
             if var is None or var.causality not in ("parameter", "input"):
                 raise SSPError(f"{path}: component {comp.name!r}: the binding {key!r} is not a parameter or an "
                                f"input of {comp.fmu.name}")
+            if not _fits(var.type, value):
+                raise SSPError(f"{path}: component {comp.name!r}: the binding {key!r}: {value!r} is not a "
+                               f"{var.type} value, as {comp.fmu.name} declares it")
     loop = _loop(names, system.connections, infos)
     if loop is not None:
         raise SSPError(f"{path}: an algebraic loop (each output depends directly on the input before it): "

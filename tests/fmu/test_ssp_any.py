@@ -107,10 +107,16 @@ def test_boolean_and_string_inputs_take_their_bound_start_values(fmus, tmp_path)
     assert set(t["through.e_out"].tolist()) == {2} and set(t["through.n_out"].tolist()) == {-7}
 
 
-def test_a_binding_of_a_variable_that_cannot_be_bound_is_one_line(fmus, tmp_path):
-    path = toys.ssp(tmp_path / "bad.ssp", {"gain": fmus["Gain"]}, [], {"gain": {"y": ("Real", 1.0)}})
-    with pytest.raises(SSPError, match=r"bad\.ssp: component 'gain': the binding 'y' is not a parameter or an input"):
+@pytest.mark.parametrize(("binding", "expected"), [
+    ({"y": ("Real", 1.0)}, "the binding 'y' is not a parameter or an input of Gain.fmu"),
+    ({"g": ("String", "abc")}, "the binding 'g': 'abc' is not a Real value, as Gain.fmu declares it"),
+    ({"g": ("Boolean", "true")}, "the binding 'g': True is not a Real value"),
+], ids=["output", "string-for-real", "boolean-for-real"])
+def test_a_binding_that_cannot_be_applied_is_one_line(fmus, tmp_path, binding, expected):
+    path = toys.ssp(tmp_path / "bad.ssp", {"gain": fmus["Gain"]}, [], {"gain": binding})
+    with pytest.raises(SSPError, match=r"bad\.ssp: component 'gain': ") as refused:
         run_ssp(path)
+    assert expected in str(refused.value)
 
 
 def test_a_component_without_outputs_runs(fmus, tmp_path):
@@ -234,6 +240,9 @@ def test_cosim_run_takes_an_upper_case_ssp_a_folder_and_a_bare_ssd_and_says_its_
         assert done.returncode == 0, done.stderr
         assert "step 0.1 s (the FMUs' DefaultExperiment stepSize)" in done.stdout
         assert json.loads((tmp_path / out / "metrics.json").read_text())["steps"] == 10
+    done = cosim("run", str(path), "--out", "d", "--sequence", "file", cwd=tmp_path)
+    assert done.returncode == 0 and "sequence counter" in done.stdout, done.stderr
+    assert json.loads((tmp_path / "d" / "metrics.json").read_text())["sequence_from"] == "file"
 
 
 def test_fmus_that_disagree_on_their_default_step_need_step(fmus, tmp_path):

@@ -163,6 +163,21 @@ def test_the_file_order_is_kept_when_asked(fmus, tmp_path):
     assert np.array_equal(t["second.y"][2:], 4 * t["decay.x"][:-2]) and t["second.y"][1] != 4 * t["decay.x"][1]
 
 
+def test_the_sequence_and_the_jacobi_plan_it_gives():
+    """algorithm.sequence: needs first, preferences where they leave a choice, the file's order last;
+    a cycle of preferences broken at the first component in the file that needs nothing left."""
+    from cosim.execution.algorithm import GET, RECORD, SET, STEP, Op, sequence, step_plan
+
+    assert sequence(["c", "b", "a"], {"b": {"a"}, "c": {"b"}}, {}) == ["a", "b", "c"]
+    assert sequence(["x", "y"], {}, {"x": {"y"}, "y": {"x"}}) == ["x", "y"]
+    assert sequence(["ctrl", "plant"], {"ctrl": {"plant"}}, {"plant": {"ctrl"}}) == ["plant", "ctrl"]
+    plan = step_plan("jacobi", 2, [1, 0], again=[1])
+    assert plan[2:] == (Op(SET, 1), Op(GET, 1), Op(SET, 0), Op(GET, 0), Op(RECORD), Op(SET, 1), Op(STEP, 1),
+                        Op(STEP, 0), Op(GET, 1), Op(GET, 0))
+    with pytest.raises(ValueError, match="is not an order of the 2 slaves"):
+        step_plan("gauss-seidel", 2, [0, 0])
+
+
 @pytest.mark.parametrize(("components", "connections", "loop"), [
     ({"gain": "Gain"}, [("gain", "y", "gain", "u")], "gain.y -> gain.u -> gain.y"),
     ({"a": "Gain", "b": "Gain"}, [("a", "y", "b", "u"), ("b", "y", "a", "u")], "a.y -> b.u -> b.y -> a.u -> a.y"),

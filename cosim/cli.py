@@ -252,7 +252,8 @@ def cmd_run_ssp(args: argparse.Namespace) -> int:
     if "terminated" in m:  # an FMU ended the simulation: a clean end
         ended = f"terminated by {m['terminated']['component']} at t = {m['terminated']['time']:.9g} s"
     print(f"{m['system']}: {ended} after {m['steps']} of {m['steps_planned']} steps ({m['order']}, "
-          f"step {m['step']!r} s ({m['step_from']}), sequence {', '.join(m['sequence'])}); results in {out}/")
+          f"step {m['step']!r} s ({m['step_from']}), sequence {', '.join(m['sequence'])} ({m['sequence_from']})); "
+          f"results in {out}/")
     if not result.ok:
         print(f"cosim: {args.scenario}: {result.status}: {result.error}", file=sys.stderr)
         return _exit_code(result)

@@ -86,11 +86,15 @@ class RowSender:
         self._fd = fd
 
     def observe_rows(self, rows, n_bus: int) -> None:
-        if rows.shape[0]:
-            _send(self._fd, ROWS, memoryview(rows.astype(float, order="C", copy=False)).cast("B"))
+        if not rows.shape[0]:
+            return
+        if rows.dtype == np.float64:  # the usual rows: their bytes as they are
+            _send(self._fd, ROWS, memoryview(np.ascontiguousarray(rows)).cast("B"))
+        else:  # a typed system's rows of Python objects (strings, booleans)
+            _send(self._fd, OBJECT_ROWS, pickle.dumps(rows, protocol=pickle.HIGHEST_PROTOCOL))
 
 
-ROWS, RESULT = b"R", b"D"
+ROWS, OBJECT_ROWS, RESULT = b"R", b"O", b"D"
 _HEADER = struct.Struct("<cQ")  # the frame's kind and its payload's length
 
 
@@ -169,7 +173,9 @@ class _Frames:
                 self.result = payload
             elif self.error is None:
                 try:
-                    self._on_rows(np.frombuffer(payload, dtype=float).reshape(-1, self._row_len))
+                    rows = pickle.loads(payload) if kind == OBJECT_ROWS else \
+                        np.frombuffer(payload, dtype=float).reshape(-1, self._row_len)
+                    self._on_rows(rows)
                 except Exception as exc:  # the observer's (a full disk): raised once the child is gone
                     self.error = exc
             start = end

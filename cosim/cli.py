@@ -33,7 +33,8 @@ _STARTING = {}
 if threading.current_thread() is threading.main_thread():
     _STARTING = {s: signal.signal(s, _stopped_while_starting) for s in stop_signals()}
 if os.environ.get("COSIM_TEST_HOLD") == "import":  # test hook, see cosim.execution.signals.HOLD_ENV
-    print("cosim: test hold at import", file=sys.stderr, flush=True)
+    sys.stderr.write("cosim: test hold at import\n")  # one write: a signal cannot fall between text and newline
+    sys.stderr.flush()
     time.sleep(60)
 # Loaded under the handler above (hence the noqa: E402). Every module of the project a command uses is
 # imported here but two: cosim.studies.sweep and cosim.studies.calibrate load Dask's distributed

@@ -84,7 +84,8 @@ def hold_for_test(point: str, stop: StopSignals) -> None:
     is closed), ``figures`` (before the figures)."""
     if os.environ.get(HOLD_ENV) != point:
         return
-    print(f"cosim: test hold at {point}", file=sys.stderr, flush=True)
+    sys.stderr.write(f"cosim: test hold at {point}\n")  # one write: a signal cannot fall between text and newline
+    sys.stderr.flush()
     deadline = time.monotonic() + 60
     while stop.signal is None and time.monotonic() < deadline:
         time.sleep(0.01)

@@ -29,7 +29,7 @@ import numpy as np
 from controller.base import ControlOutput, Measurement, Reference
 from fmu_plant.build import BuildError, native_library
 
-from .algorithm import Op, step_times
+from .algorithm import GET, SET, STEP, Op, step_times
 from .calls import CALLS, RECORD
 from .slaves import FMI2_DISCARD, SlaveError, SlaveTerminated
 from .stepper import Between, System, bad_output, controller_error
@@ -120,7 +120,10 @@ class Kernel:
         self._keep = []  # ctypes buffers the C side points into
         structs = (_Slave * len(slaves))()
         applied_first = 0
+        #: where each slave's inputs sit in a recorded row, after the bus
+        self.applied_first: list[int] = []
         for s, slave, wired, first in zip(structs, slaves, inputs, out_first):
+            self.applied_first.append(applied_first)
             s.component = slave._component.value
             s.set_real = ctypes.cast(slave._c_set, c_void_p).value
             s.get_real = ctypes.cast(slave._c_get, c_void_p).value
@@ -206,7 +209,7 @@ class KernelStepper:
 
     def __init__(self, system: System, plan: tuple[Op, ...], bus: list[float], block: int,
                  compiled_controller: bool = True, timing: bool = False) -> None:
-        self.system = system
+        self.system, self.plan = system, tuple(plan)
         grid = (round(system.t0 * 1e9), round(system.h * 1e9)) if system.nanosecond_grid else None
         first = [o0 for o0, _ in system.outputs]
         self.kernel = kernel = Kernel(system.slaves, system.inputs, first, system.n_bus, system.t0, system.h, plan,
@@ -246,20 +249,56 @@ class KernelStepper:
             return RuntimeError(f"{what} failed with status {status} at t = {t:.9g} s")
         slave = self.system.slaves[index]
         if what == "fmi2DoStep" and status == FMI2_DISCARD and slave.terminated():
-            ended = SlaveTerminated(slave.name, t)  # the run ends at t_k: the bus recorded there
-            ended.steps_done = k
-            ended.final_bus = self.kernel.rows[k - self.kernel._ctx.k0, : self.system.n_bus].tolist()
+            t_k, h_k = self._times(k)
+            ended = SlaveTerminated(slave.name, t, slave.completed(t_k, h_k))
+            if not ended.completed:  # the run ends at t_k: the bus recorded there
+                ended.steps_done = k
+                ended.final_bus = self.kernel.rows[k - self.kernel._ctx.k0, : self.system.n_bus].tolist()
+                return ended
+            try:  # it computed the step: the others complete it too, and the run ends at t_{k+1}
+                self._complete_step(k, index)
+            except SlaveError as exc:
+                exc.steps_done = k  # type: ignore[attr-defined]
+                return exc
+            ended.steps_done, ended.time = k + 1, self._times(k + 1)[0]
+            ended.final_bus = self.kernel.bus[: self.system.n_bus]
             return ended
         exc = SlaveError(f"{slave.name}: {what} failed at t = {t:.9g} s{slave._last_message()}")
         exc.steps_done = k  # type: ignore[attr-defined]
         return exc
+
+    def _complete_step(self, k: int, index: int) -> None:
+        """The operations of step ``k``'s plan after slave ``index``'s ``fmi2DoStep`` (which
+        ended the simulation having computed the step), carried out in Python on the kernel's bus
+        and row, as the reference loop does."""
+        kernel, s = self.kernel, self.system
+        t, h = self._times(k)
+        row = kernel.rows[k - kernel._ctx.k0]
+        for code, i in self.plan[self.plan.index(Op(STEP, index)) + 1:]:
+            slave = s.slaves[i]
+            if code == SET:
+                values = [kernel.bus[j] for j in s.inputs[i]]
+                first = s.n_bus + kernel.applied_first[i]
+                row[first:first + len(values)] = values
+                slave.set_inputs(values)
+            elif code == STEP:
+                try:
+                    slave.do_step(t, h)
+                except SlaveTerminated:  # the first to end it is the one said
+                    pass
+            elif code == GET:
+                o0, o1 = s.outputs[i]
+                kernel.bus[o0:o1] = slave.get_outputs()
 
     def run_chunk(self, k0, k1, sources, reference, between: Between):
         kernel = self.kernel
         if self.whole_chunks:
             kernel.load_chunk(sources, k0, k1, reference=reference)
             status, done = kernel.run_chunk(k1 - k0)
-            return kernel.rows[:done], self._failure(status, k0 + done) if status else None
+            failure = self._failure(status, k0 + done) if status else None
+            if isinstance(failure, SlaveTerminated):
+                done = failure.steps_done - k0  # the step it computed is done
+            return kernel.rows[:done], failure
         kernel.load_chunk(sources, k0, k1)
         return self._steps_python_controller(k0, k1, reference, between)
 
@@ -289,8 +328,11 @@ class KernelStepper:
             controls.append(out)
             status = call(context, k - k0)
             if status:
+                failure = self._failure(status, k)
+                if isinstance(failure, SlaveTerminated) and failure.completed:
+                    return self._hand_over(k0, controls, k - k0 + 1, failure)
                 controls.pop()
-                return self._hand_over(k0, controls, k - k0, self._failure(status, k))
+                return self._hand_over(k0, controls, k - k0, failure)
             if (failure := between(k)) is not None:
                 return self._hand_over(k0, controls, k - k0 + 1, failure)
         return self._hand_over(k0, controls, k1 - k0, None)

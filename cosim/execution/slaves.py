@@ -67,19 +67,23 @@ class SlaveError(RuntimeError):
 
 class SlaveTerminated(Exception):
     """A slave ended the simulation itself: its ``fmi2DoStep`` returned ``fmi2Discard`` and
-    ``fmi2GetBooleanStatus(fmi2Terminated)`` is true (FMI 2.0 §4.2.3). Not a failure: the run
-    ends at ``time``, the communication point the step started from; the stepper sets
-    ``steps_done`` and ``final_bus`` (the bus recorded at that point)."""
+    ``fmi2GetBooleanStatus(fmi2Terminated)`` is true (FMI 2.0 §4.2.3). Not a failure. ``completed``:
+    its ``fmi2LastSuccessfulTime`` is the step's end ``t + h`` (it computed the step, then ended, as
+    the Reference FMUs' Stair does); then every other slave completes the step too and the run ends
+    at ``t + h``; else it ends at ``t``, the communication point the step started from. The stepper
+    sets ``steps_done``, ``time`` and ``final_bus`` (the bus at that time)."""
 
-    def __init__(self, slave: str, time: float) -> None:
-        super().__init__(f"{slave} ended the simulation at t = {time:.9g} s (fmi2Terminated)")
-        self.slave, self.time = slave, time
+    def __init__(self, slave: str, time: float, completed: bool = False) -> None:
+        super().__init__(f"{slave} ended the simulation (fmi2Terminated) in the step from t = {time:.9g} s")
+        self.slave, self.time, self.completed = slave, time, completed
         self.steps_done = 0
         self.final_bus: list | None = None
 
 
 #: fmi2Status fmi2Discard, and fmi2StatusKind fmi2Terminated
 FMI2_DISCARD, FMI2_TERMINATED = 2, 3
+#: fmi2StatusKind of fmi2GetRealStatus
+FMI2_LAST_SUCCESSFUL_TIME = 2
 
 
 #: How the bench FMU's messages begin when its state leaves the paper's operating domain (logged
@@ -353,10 +357,20 @@ class FMUSlave:
             self._fmu.doStep(currentCommunicationPoint=t, communicationStepSize=h)
         except Exception as exc:
             if getattr(exc, "status", None) == FMI2_DISCARD and self.terminated():
-                raise SlaveTerminated(self.name, t) from None
+                raise SlaveTerminated(self.name, t, self.completed(t, h)) from None
             raise SlaveError(f"{self.name}: step at t = {t:.9g} s failed: {self._why(exc)}") from None
         finally:
             RECORD.left()
+
+    def completed(self, t: float, h: float) -> bool:
+        """Whether the FMU computed the step from ``t`` to its end before it ended the simulation:
+        its ``fmi2GetRealStatus(fmi2LastSuccessfulTime)`` is ``t + h`` (to 1e-9 of ``h``); an FMU
+        that cannot say has not."""
+        try:
+            last = self._fmu.getRealStatus(FMI2_LAST_SUCCESSFUL_TIME)
+        except Exception:
+            return False
+        return abs(last - (t + h)) <= 1e-9 * h
 
     def terminated(self) -> bool:
         """Whether the FMU says it ended the simulation (``fmi2GetBooleanStatus(fmi2Terminated)``),
@@ -623,7 +637,7 @@ class DirectFMUSlave(FMUSlave):
         RECORD.left()
         if status > 1:
             if status == FMI2_DISCARD and self.terminated():
-                raise SlaveTerminated(self.name, t)
+                raise SlaveTerminated(self.name, t, self.completed(t, h))
             raise SlaveError(f"{self.name}: step at t = {t:.9g} s failed{self._last_message()}")
 
     def get_outputs(self) -> list[float]:

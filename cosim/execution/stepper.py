@@ -160,12 +160,18 @@ class PythonStepper:
                 row = k - k0
                 t, h = times(k)
                 applied: list[tuple[float, ...]] = [()] * len(slaves)
+                ended = None  # a slave that computed this step, then ended the simulation
                 for code, i in self.plan:
                     if code == SET:
                         applied[i] = gather[i](bus)
                         slaves[i].set_inputs(applied[i])
                     elif code == STEP:
-                        slaves[i].do_step(t, h)
+                        try:
+                            slaves[i].do_step(t, h)
+                        except SlaveTerminated as exc:
+                            if not exc.completed:
+                                raise
+                            ended = ended or exc  # the others complete the step too
                     elif code == GET:
                         o0, o1 = outputs[i]
                         bus[o0:o1] = slaves[i].get_outputs()
@@ -178,9 +184,12 @@ class PythonStepper:
                         bus[c0:c1] = self._control(ctrl, t, k, Measurement._make(measure(bus)),
                                                    Reference._make(ref_rows[row]))
                 rows.append(recorded + list(chain.from_iterable(applied)))
+                if ended is not None:  # the run ends at t_{k+1}, the step done
+                    ended.steps_done, ended.time, ended.final_bus = k + 1, times(k + 1)[0], bus[: s.n_bus]
+                    return self._rows(rows), ended
                 if (failure := between(k)) is not None:
                     return self._rows(rows), failure
-        except SlaveTerminated as exc:  # a slave ended the simulation at t_k: the run ends there
+        except SlaveTerminated as exc:  # a slave ended the simulation in the step from t_k: the run ends there
             exc.steps_done, exc.final_bus = k, recorded[: s.n_bus]
             return self._rows(rows), exc
         except Exception as exc:  # a slave's or the controller's: the steps before it are kept

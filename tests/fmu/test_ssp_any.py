@@ -31,7 +31,8 @@ ROOT = Path(__file__).resolve().parents[2]
 def fmus(tmp_path_factory) -> dict[str, Path]:
     folder = tmp_path_factory.mktemp("toys")
     return {t.name: toys.build(t, folder) for t in (toys.COUNTER, toys.SIGNALS, toys.PASSTHROUGH, toys.DECAY,
-                                                     toys.GAIN, toys.INTEGRATOR, toys.TERMINATOR, toys.SINK)}
+                                                     toys.GAIN, toys.INTEGRATOR, toys.TERMINATOR, toys.FINISHER,
+                                                     toys.SINK)}
 
 
 def cosim(*args: str, cwd: Path, tmpdir: Path | None = None) -> subprocess.CompletedProcess:
@@ -231,6 +232,32 @@ def test_an_fmu_that_terminates_ends_the_run_cleanly_at_that_time(fmus, tmp_path
     assert m["steps"] == 3 and m["steps_planned"] == 10 and "stopped_while" not in m
     assert np.allclose(result.trace["time"], [0.0, 0.1, 0.2, 0.3])
     assert np.allclose(result.trace["stopper.t_out"], [0.0, 0.1, 0.2, 0.3])
+
+
+@pytest.mark.parametrize("native", [True, False])
+def test_an_fmu_that_computes_its_last_step_then_terminates_ends_the_run_after_it(fmus, tmp_path, native,
+                                                                                   monkeypatch):
+    """As FMPy does with the Reference FMUs' Stair: the step the FMU computed (fmi2LastSuccessfulTime
+    t + h) is completed by every component and recorded, and the run ends at its end (it ended at
+    the step's start before)."""
+    if not native:
+        from cosim.execution.master import Master
+
+        monkeypatch.setattr(Master, "uses_native", lambda self, observers=(): False)
+    path = toys.ssp(tmp_path / "stop.ssp", {"stopper": fmus["Finisher"], "sum": fmus["Integrator"]},
+                    [("stopper", "t_out", "sum", "u")])
+    result = run_ssp(path, tmp_path / "out")
+    assert result.status == "terminated", result.error
+    m = json.loads((tmp_path / "out" / "metrics.json").read_text())
+    assert m["terminated"] == {"component": "stopper", "time": 3 * 0.1} and m["steps"] == 3  # t_3: the step done
+    assert np.allclose(result.trace["time"], [0.0, 0.1, 0.2, 0.3])
+    assert np.allclose(result.trace["stopper.t_out"], [0.0, 0.1, 0.2, 0.3])  # its outputs at t_3 recorded
+    # the integrator stepped too in the last step: its sum at t_3 integrates t_out over the three steps
+    reference = run_ssp(toys.ssp(tmp_path / "go.ssp", {"stopper": fmus["Terminator"], "sum": fmus["Integrator"]},
+                                 [("stopper", "t_out", "sum", "u")], bindings={"stopper": {"stop_at": ("Real", 1.0)}},
+                                 stop=0.3), tmp_path / "go")
+    assert reference.status == "ok" and len(reference.trace["time"]) == 4
+    assert result.trace["sum.x"][-1] == reference.trace["sum.x"][-1] > 0
 
 
 def test_cosim_run_of_an_fmu_that_terminates_exits_0_and_says_when(fmus, tmp_path):

@@ -258,6 +258,14 @@ TERMINATOR = Toy("Terminator", (
     Var("t_out", "Real", "output", 0.0),
 ), step="if (t + h > R(stop_at) + 1e-12) { m->terminated = 1; return fmi2Discard; } R(t_out) = t + h;")
 
+#: Computes the step, then ends itself, as the Reference FMUs' Stair does: fmi2DoStep returns
+#: fmi2Discard with fmi2Terminated once t + h reaches ``stop_at``, fmi2LastSuccessfulTime t + h.
+FINISHER = Toy("Finisher", (
+    Var("stop_at", "Real", "parameter", 0.3),
+    Var("t_out", "Real", "output", 0.0),
+), step="R(t_out) = t + h; if (t + h > R(stop_at) - 1e-12) { m->terminated = 1; m->time = t + h; "
+        "return fmi2Discard; }")
+
 #: Only an input: no outputs at all.
 SINK = Toy("Sink", (
     Var("u", "Real", "input", 0.0),

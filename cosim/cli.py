@@ -220,10 +220,10 @@ def _show_builds() -> None:
         log.propagate = False
 
 
-def _build_fmus(force: bool = False) -> dict[str, Path]:
+def _build_fmus(force: bool = False, fmi: int = 2) -> dict[str, Path]:
     _show_builds()
     try:
-        paths = build_all(force=force)
+        paths = build_all(force=force, fmi=fmi)
         kernel_library()  # compiled here rather than inside the first run's timing
         controller_library()
         return paths
@@ -260,7 +260,10 @@ def cmd_run_ssp(args: argparse.Namespace) -> int:
 
 def cmd_export_ssp(args: argparse.Namespace) -> int:
     scenario, _ = _load(args.scenario, args.set)
-    paths = _build_fmus()
+    if args.fmi == 3 and args.integer_enumerations:
+        raise CliError("cosim export-ssp: --integer-enumerations rewrites FMI 2.0 archives (for libcosim); "
+                       "not with --fmi 3")
+    paths = _build_fmus(fmi=args.fmi)
     try:
         order = args.component_order.split(",") if args.component_order else None
         print(export_ssp(scenario, args.out, paths, component_order=order,
@@ -388,11 +391,15 @@ def cmd_build(args: argparse.Namespace) -> int:
             raise CliError(f"cosim build-fmu: --out {exc}") from None
         except OutputError as exc:
             raise CliError(f"cosim build-fmu: --out {exc}", EXIT_RUN_FAILED) from None
-    paths = _build_fmus(force=args.force)
-    if out is not None:
-        paths = _copy_fmus(paths, out)
-    for name, path in paths.items():
-        print(f"{name}: {path}")
+    versions = (2, 3) if args.fmi == "both" else (int(args.fmi),)
+    for fmi in versions:
+        paths = _build_fmus(force=args.force, fmi=fmi)
+        if out is not None:
+            target = out / "fmi3" if fmi == 3 else out
+            target.mkdir(exist_ok=True)
+            paths = _copy_fmus(paths, target)
+        for name, path in paths.items():
+            print(f"{name}{' (FMI 3.0)' if fmi == 3 else ''}: {path}")
     return EXIT_OK
 
 
@@ -631,6 +638,8 @@ def parser() -> argparse.ArgumentParser:
                    help="declare the FMUs' Enumeration parameters (the law type, the sensing chain) as Integers "
                         "in the archive's copies, for libcosim, which ignores Enumeration variables and their "
                         "bindings (the binary is unchanged)")
+    x.add_argument("--fmi", type=int, choices=(2, 3), default=2,
+                   help="the FMI version of the archived FMUs (default 2; 3: the FMI 3.0 archives of build/fmus/fmi3)")
     x.set_defaults(func=cmd_export_ssp)
     t = sub.add_parser("table", help="the paper's Table I from the four paper scenarios",
                        description="Run the four paper scenarios and write Table I (Markdown and CSV) beside "
@@ -649,7 +658,9 @@ def parser() -> argparse.ArgumentParser:
                        description="Build the four FMUs into the cache build/fmus (again only when their sources "
                                    "changed, or with --force) and print where they are.")
     b.add_argument("--force", action="store_true", help="rebuild the FMUs even if the cached ones are current")
-    b.add_argument("--out", metavar="DIR", help="also copy the FMUs into DIR (made if missing)")
+    b.add_argument("--out", metavar="DIR", help="also copy the FMUs into DIR (made if missing; FMI 3.0 into DIR/fmi3)")
+    b.add_argument("--fmi", choices=("2", "3", "both"), default="both",
+                   help="which archives: FMI 2.0 (build/fmus), FMI 3.0 (build/fmus/fmi3) or both (the default)")
     b.set_defaults(func=cmd_build)
     v = sub.add_parser("validate", help="check a scenario, sweep or calibration YAML, or an FMU's model description",
                        description="Check a scenario, sweep or calibration file (every problem, one a line) "

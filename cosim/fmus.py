@@ -16,9 +16,10 @@ from fmu_plant import build
 RECIPES: dict[str, build.Recipe] = {**build.RECIPES, **control_fmus.RECIPES}
 
 
-def build_all(out_dir: str | Path | None = None, force: bool = False) -> dict[str, Path]:
+def build_all(out_dir: str | Path | None = None, force: bool = False, fmi: int = 2) -> dict[str, Path]:
     """Build ``ElectropneumaticBench.fmu``, ``LoadForcePID.fmu``, ``PaperReference.fmu`` and
     ``SlidingModeController.fmu`` into ``out_dir`` (default: ``fmus/`` under
     :func:`fmu_plant.build.build_root`, whatever the current directory) and return
-    ``{model_identifier: path}``; see :func:`fmu_plant.build.build_fmus`."""
-    return build.build_fmus(RECIPES, out_dir, force)
+    ``{model_identifier: path}``; ``fmi=3``: their FMI 3.0 twins, into ``out_dir/fmi3/``; see
+    :func:`fmu_plant.build.build_fmus`."""
+    return build.build_fmus(RECIPES, out_dir, force, fmi)

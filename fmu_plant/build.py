@@ -59,7 +59,7 @@ from pathlib import Path
 
 import fmpy
 
-from . import codegen, handwritten, platforms
+from . import codegen, fmi3, handwritten, platforms
 from .bench_model import bench
 from .model import ModelDefinition
 from .pid_model import load_pid
@@ -151,21 +151,31 @@ def _documentation_html(model) -> str:
     return documentation.documentation_html(model)
 
 
-def source_files(recipe: Recipe) -> list[Path]:
+def source_files(recipe: Recipe, fmi: int = 2) -> list[Path]:
     """Every file the FMU of ``recipe`` is built from: the C copied into its ``sources/`` (the
     wrapper and the core it includes, the model's C files, the FMI headers) and the source of every
     module of the project that its build runs, whose code, tables and docstrings make its C, ``modelDescription.xml``,
     ``model_config.h`` and ``documentation/index.html``: all of ``fmu_plant`` and the recipe's own
     (for the hand-written models, the ``controller`` package: the law's defaults and docstring, the
     reference). tests/fmu/test_build.py checks this against the modules a build imports and the
-    files its ``sources/`` holds."""
+    files its ``sources/`` holds. ``fmi=3``: the FMI 3.0 archive's, the FMI 3.0 layer and headers
+    added (:mod:`fmu_plant.fmi3`)."""
     python = [*sorted(PACKAGE_DIR.glob("*.py")), *recipe.python]
     model = recipe.model()
     if isinstance(model, handwritten.HandWrittenModel):
         c_files = [handwritten.WRAPPER_SOURCE, codegen.WRAPPER_CORE, *model.sources]
     else:
         c_files = [codegen.WRAPPER_SOURCE, codegen.WRAPPER_CORE, codegen.PORTABLE_MATH]
-    return [*python, *c_files, *(FMI_HEADER_DIR / n for n in FMI_HEADERS)]
+    headers = [FMI_HEADER_DIR / n for n in FMI_HEADERS]
+    if fmi == 3:
+        c_files.append(fmi3.WRAPPER_SOURCE)
+        headers += [FMI_HEADER_DIR / n for n in fmi3.FMI3_HEADERS]
+    return [*python, *c_files, *headers]
+
+
+def _source_files(recipe: Recipe, fmi: int) -> list[Path]:
+    """:func:`source_files` of an FMI 2.0 build called as it was before FMI 3.0, of an FMI 3.0 one with ``fmi``."""
+    return source_files(recipe) if fmi == 2 else source_files(recipe, fmi)
 
 
 @functools.lru_cache(maxsize=1)
@@ -175,25 +185,28 @@ def _distribution() -> tuple[str, str]:
     return info["Version"], info.get("License-Expression") or info.get("License") or ""
 
 
-def provenance(recipe: Recipe) -> codegen.Provenance:
+def provenance(recipe: Recipe, fmi: int = 2) -> codegen.Provenance:
     """Version, author, license and generation date of the FMU of ``recipe`` (see the module doc)."""
     version, license = _distribution()
     epoch = os.environ.get("SOURCE_DATE_EPOCH")
-    seconds = int(epoch) if epoch else max(int(f.stat().st_mtime) for f in source_files(recipe))
+    seconds = int(epoch) if epoch else max(int(f.stat().st_mtime) for f in _source_files(recipe, fmi))
     date = datetime.fromtimestamp(seconds, UTC).strftime("%Y-%m-%dT%H:%M:%SZ")
     return codegen.Provenance(version=version, author=AUTHOR, license=license, generation_date=date)
 
 
-def content_hash(recipe: Recipe, cc: str) -> str:
+def content_hash(recipe: Recipe, cc: str, fmi: int = 2) -> str:
     """SHA-256 of everything the FMU of ``recipe`` depends on: its files (:func:`source_files`, each
     by its path in the checkout), the versions of the libraries whose output goes into it
     (:data:`LIBRARIES`) and of Python, the compiler command, its version and flags, the platform, each
-    cross-compiled platform's compiler, version and link flags, and the FMU's provenance."""
+    cross-compiled platform's compiler, version and link flags, and the FMU's provenance (and, for
+    ``fmi=3``, the FMI version: an FMI 2.0 archive's hash is what it was before FMI 3.0 came)."""
     h = hashlib.sha256()
-    for f in source_files(recipe):
+    if fmi == 3:
+        h.update(b"fmi3\0")
+    for f in _source_files(recipe, fmi):
         name = f.relative_to(CHECKOUT).as_posix() if f.is_relative_to(CHECKOUT) else f.name
         h.update(name.encode() + b"\0" + f.read_bytes() + b"\0")
-    info = provenance(recipe)
+    info = provenance(recipe, fmi)
     missing_cross_compiler = platforms.unavailable()
     if missing_cross_compiler:
         raise BuildError(missing_cross_compiler)
@@ -208,9 +221,11 @@ def content_hash(recipe: Recipe, cc: str) -> str:
 
 
 def compile_binary(cc: str, sources: Path, target: Path, model_id: str,
-                   link_flags: tuple[str, ...] = ("-shared",)) -> None:
+                   link_flags: tuple[str, ...] = ("-shared",), fmi: int = 2) -> None:
     """Compile ``sources/`` into the shared library ``target`` (for another platform: its
-    compiler ``cc`` and ``link_flags``, :mod:`fmu_plant.platforms`)."""
+    compiler ``cc`` and ``link_flags``, :mod:`fmu_plant.platforms`); ``fmi=3``: the FMI 3.0 layer
+    as the wrapper (it includes the FMI 2.0 one)."""
+    wrapper = (fmi3.WRAPPER_SOURCE if fmi == 3 else codegen.WRAPPER_SOURCE).name
     obj_dir = sources.parent / "obj" / target.parent.name
     obj_dir.mkdir(parents=True, exist_ok=True)
     eq_o, wrap_o = obj_dir / "equations.o", obj_dir / "wrapper.o"
@@ -218,23 +233,27 @@ def compile_binary(cc: str, sources: Path, target: Path, model_id: str,
     _run([*cc_cmd, *COMMON_FLAGS, *WRAPPER_FLAGS, "-c", str(sources / f"{model_id}_equations.c"), "-o", str(eq_o)],
          f"the equations of {model_id}")
     _run([*cc_cmd, *COMMON_FLAGS, *WRAPPER_FLAGS, "-I", str(sources), "-c",
-          str(sources / codegen.WRAPPER_SOURCE.name), "-o", str(wrap_o)], f"the FMI wrapper of {model_id}")
+          str(sources / wrapper), "-o", str(wrap_o)], f"the FMI wrapper of {model_id}")
     target.parent.mkdir(parents=True, exist_ok=True)
     _run([*cc_cmd, *link_flags, "-o", str(target), str(wrap_o), str(eq_o), "-lm"], f"the library of {model_id}")
-    _check_binary(target, model_id)
+    _check_binary(target, model_id, fmi)
 
 
-def _check_binary(target: Path, model_id: str) -> None:
-    """Refuse a library that does not export the FMI 2.0 API (a DLL: or that needs non-system DLLs)."""
+#: The function whose export says a library offers the API of each FMI version.
+INSTANTIATE = {2: "fmi2Instantiate", 3: "fmi3InstantiateCoSimulation"}
+
+
+def _check_binary(target: Path, model_id: str, fmi: int = 2) -> None:
+    """Refuse a library that does not export the FMI 2.0 (3.0) API (a DLL: or that needs non-system DLLs)."""
     if target.suffix == ".dll":
-        problem = platforms.check_dll(target)
+        problem = platforms.check_dll(target, INSTANTIATE[fmi])
         if problem:
             raise BuildError(f"the win64 library of {model_id} would not load in a Windows tool: {problem}")
         return
     try:
-        ctypes.CDLL(str(target.resolve())).fmi2Instantiate  # noqa: B018 - the check is the lookup
+        getattr(ctypes.CDLL(str(target.resolve())), INSTANTIATE[fmi])
     except (OSError, AttributeError) as e:
-        raise BuildError(f"the library of {model_id} does not export the FMI 2.0 API: {e}") from e
+        raise BuildError(f"the library of {model_id} does not export the FMI {fmi}.0 API: {e}") from e
 
 
 def write_zip(fmu: Path, root: Path) -> None:
@@ -250,8 +269,9 @@ def write_zip(fmu: Path, root: Path) -> None:
     tmp.replace(fmu)
 
 
-def build_fmu(recipe: Recipe, out_dir: Path, force: bool = False) -> Path:
-    """Build (or reuse from the cache) the FMU of ``recipe`` in ``out_dir``.
+def build_fmu(recipe: Recipe, out_dir: Path, force: bool = False, fmi: int = 2) -> Path:
+    """Build (or reuse from the cache) the FMU of ``recipe`` in ``out_dir``, FMI 2.0 or, with
+    ``fmi=3``, FMI 3.0 (:mod:`fmu_plant.fmi3`).
 
     Safe when several processes build into the same folder: a lock file serialises them, each
     build works in a private temporary folder, and the FMU replaces the old one atomically.
@@ -260,7 +280,8 @@ def build_fmu(recipe: Recipe, out_dir: Path, force: bool = False) -> Path:
     model_id = recipe.model_id
     fmu = out_dir / f"{model_id}.fmu"
     stamp = out_dir / f"{model_id}.fmu.sha256"
-    digest = content_hash(recipe, cc)
+    version = {} if fmi == 2 else {"fmi": fmi}  # an FMI 2.0 build's calls as they were
+    digest = content_hash(recipe, cc, **version)
 
     def cached() -> bool:
         return not force and fmu.is_file() and stamp.is_file() and stamp.read_text().strip() == digest
@@ -271,12 +292,12 @@ def build_fmu(recipe: Recipe, out_dir: Path, force: bool = False) -> Path:
         fcntl.flock(lock, fcntl.LOCK_EX)
         if cached():  # another process built it while this one waited
             return fmu
-        log.info("building %s.fmu into %s (%s)", model_id, out_dir,
+        log.info("building %s.fmu%s into %s (%s)", model_id, "" if fmi == 2 else f" (FMI {fmi}.0)", out_dir,
                  "forced: the cache is not used" if force else "once: it is cached")
         platforms.say_how_to_add_win64()
         work = Path(tempfile.mkdtemp(prefix=f".{model_id}-", dir=out_dir))
         try:
-            _build_in(recipe, cc, work, fmu)
+            _build_in(recipe, cc, work, fmu, **version)
             stamp.write_text(digest + "\n")
             kept = out_dir / model_id  # the unzipped tree, kept for inspection
             shutil.rmtree(kept, ignore_errors=True)
@@ -286,47 +307,59 @@ def build_fmu(recipe: Recipe, out_dir: Path, force: bool = False) -> Path:
     return fmu
 
 
-def _build_handwritten_in(recipe: Recipe, cc: str, root: Path) -> handwritten.HandWrittenModel:
+def _build_handwritten_in(recipe: Recipe, cc: str, root: Path, fmi: int = 2) -> handwritten.HandWrittenModel:
     """Generate and compile the hand-written model of ``recipe`` into the FMU tree ``root``."""
     sources = root / "sources"
     model_id = recipe.model_id
     model = recipe.model()
-    handwritten.generate(model, sources, provenance(recipe))
-    for name in FMI_HEADERS:
+    if fmi == 3:
+        fmi3.generate(model, sources, provenance(recipe, fmi))
+    else:
+        handwritten.generate(model, sources, provenance(recipe))
+    wrapper = (fmi3.WRAPPER_SOURCE if fmi == 3 else handwritten.WRAPPER_SOURCE).name
+    for name in (*FMI_HEADERS, *(fmi3.FMI3_HEADERS if fmi == 3 else ())):
         shutil.copy(FMI_HEADER_DIR / name, sources / name)
     for target_platform in (platforms.native(cc), *platforms.cross()):
-        target = target_platform.binary(root, model_id)
+        target = target_platform.binary(root, model_id, fmi)
         target.parent.mkdir(parents=True)
         _run([*target_platform.cc.split(), *COMMON_FLAGS, *WRAPPER_FLAGS, *target_platform.link_flags, "-I",
-              str(sources), "-o", str(target), str(sources / handwritten.WRAPPER_SOURCE.name), "-lm"],
+              str(sources), "-o", str(target), str(sources / wrapper), "-lm"],
              f"the FMU {model_id} ({target_platform.name})")
-        if target.suffix == ".dll":
-            _check_binary(target, model_id)
+        if target.suffix == ".dll" or fmi == 3:
+            _check_binary(target, model_id, fmi)
     return model
 
 
-def _build_in(recipe: Recipe, cc: str, work: Path, fmu: Path) -> None:
+def _build_in(recipe: Recipe, cc: str, work: Path, fmu: Path, fmi: int = 2) -> None:
     """Generate, compile and zip the FMU of ``recipe`` in the folder ``work``."""
     root = work / "fmu"
     sources = root / "sources"
     model_id = recipe.model_id
+
+    def page(model) -> str:
+        html = _documentation_html(model)
+        return fmi3.documentation(html) if fmi == 3 else html
+
     if recipe.handwritten:
-        model = _build_handwritten_in(recipe, cc, root)
+        model = _build_handwritten_in(recipe, cc, root, fmi)
         (root / "documentation").mkdir()
-        (root / "documentation" / "index.html").write_text(_documentation_html(model))
+        (root / "documentation" / "index.html").write_text(page(model))
         write_zip(fmu, root)
         return
     model = recipe.model()
-    codegen.generate(model, sources, provenance(recipe))
-    for wrapper in (codegen.WRAPPER_SOURCE, codegen.WRAPPER_CORE, codegen.PORTABLE_MATH):
-        shutil.copy(wrapper, sources / wrapper.name)
-    for name in FMI_HEADERS:
+    if fmi == 3:
+        fmi3.generate(model, sources, provenance(recipe, fmi))
+    else:
+        codegen.generate(model, sources, provenance(recipe))
+        for wrapper in (codegen.WRAPPER_SOURCE, codegen.WRAPPER_CORE, codegen.PORTABLE_MATH):
+            shutil.copy(wrapper, sources / wrapper.name)
+    for name in (*FMI_HEADERS, *(fmi3.FMI3_HEADERS if fmi == 3 else ())):
         shutil.copy(FMI_HEADER_DIR / name, sources / name)
-    compile_binary(cc, sources, root / "binaries" / PLATFORM / f"{model_id}.so", model_id)
+    compile_binary(cc, sources, platforms.native(cc).binary(root, model_id, fmi), model_id, fmi=fmi)
     for cross in platforms.cross():
-        compile_binary(cross.cc, sources, cross.binary(root, model_id), model_id, cross.link_flags)
+        compile_binary(cross.cc, sources, cross.binary(root, model_id, fmi), model_id, cross.link_flags, fmi)
     (root / "documentation").mkdir()
-    (root / "documentation" / "index.html").write_text(_documentation_html(model))
+    (root / "documentation" / "index.html").write_text(page(model))
     shutil.rmtree(sources.parent / "obj", ignore_errors=True)
     write_zip(fmu, root)
 
@@ -341,17 +374,22 @@ def build_root() -> Path:
     return cache / "pneumatic-cosim"
 
 
-def build_fmus(recipes: dict[str, Recipe], out_dir: str | Path | None = None, force: bool = False) -> dict[str, Path]:
+def build_fmus(recipes: dict[str, Recipe], out_dir: str | Path | None = None, force: bool = False,
+               fmi: int = 2) -> dict[str, Path]:
     """Build the FMUs of ``recipes`` into ``out_dir`` (default: ``fmus/`` under :func:`build_root`,
-    whatever the current directory).
+    whatever the current directory); ``fmi=3``: their FMI 3.0 twins, into its ``fmi3/`` folder.
 
     Returns ``{model_identifier: path}``. Reuses an FMU whose content hash is unchanged unless
     ``force``. Raises :class:`BuildError` (one-line message) when no C compiler is found or a
     compilation fails.
     """
+    if fmi not in (2, 3):
+        raise BuildError(f"FMI {fmi}: the FMUs are built as FMI 2.0 or 3.0")
     out = Path(out_dir) if out_dir is not None else build_root() / "fmus"
+    if fmi == 3:
+        out = out / fmi3.SUBFOLDER
     out.mkdir(parents=True, exist_ok=True)
-    return {model_id: build_fmu(recipe, out, force) for model_id, recipe in recipes.items()}
+    return {model_id: build_fmu(recipe, out, force, fmi) for model_id, recipe in recipes.items()}
 
 
 #: Flags of the project's small hand-written C libraries (the stepping kernel, the compiled

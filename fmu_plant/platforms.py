@@ -53,9 +53,15 @@ class Platform:
     cc: str
     link_flags: tuple[str, ...]
 
-    def binary(self, root: Path, model_id: str) -> Path:
-        """The FMU's binary for this platform under the FMU tree ``root``."""
-        return root / "binaries" / self.name / f"{model_id}{self.suffix}"
+    def binary(self, root: Path, model_id: str, fmi: int = 2) -> Path:
+        """The FMU's binary for this platform under the FMU tree ``root`` (FMI 3.0: in the folder
+        of its platform tuple, :data:`FMI3_FOLDERS`)."""
+        folder = FMI3_FOLDERS[self.name] if fmi == 3 else self.name
+        return root / "binaries" / folder / f"{model_id}{self.suffix}"
+
+
+#: FMI 3.0 names a binary's folder by its platform tuple (FMI 3.0 §2.5.1.1), FMI 2.0 by a short name.
+FMI3_FOLDERS = {"linux64": "x86_64-linux", "win64": "x86_64-windows"}
 
 
 def native(cc: str) -> Platform:
@@ -186,14 +192,15 @@ def non_system_dlls(tables: PeTables) -> list[str]:
             if d.lower() not in SYSTEM_DLLS and not d.lower().startswith(SYSTEM_DLL_PREFIX)]
 
 
-def check_dll(path: Path) -> str | None:
+def check_dll(path: Path, instantiate: str = "fmi2Instantiate") -> str | None:
     """Why the win64 FMU binary ``path`` would not load in a Windows FMI tool, or None when it would:
-    it must be an x86-64 DLL that exports ``fmi2Instantiate`` and imports system DLLs only."""
+    it must be an x86-64 DLL that exports ``instantiate`` (``fmi3InstantiateCoSimulation`` for an
+    FMI 3.0 one) and imports system DLLs only."""
     tables = pe_tables(path)
     if tables.machine != 0x8664:
         return f"it is not an x86-64 image (machine {tables.machine:#x})"
-    if "fmi2Instantiate" not in tables.exports:
-        return "it does not export fmi2Instantiate"
+    if instantiate not in tables.exports:
+        return f"it does not export {instantiate}"
     others = non_system_dlls(tables) + (["delay-loaded DLLs"] if tables.delay_imports else [])
     if others:
         return f"it needs {', '.join(others)} beside it (link the runtime statically)"

@@ -1,4 +1,4 @@
-"""SSP 1.0 systems: the paper experiment exported as one, and any SSP of FMI 2.0 CS FMUs run.
+"""SSP 1.0 systems: the paper experiment exported as one, and any SSP of FMI 2.0 or 3.0 CS FMUs run.
 
 :func:`export_ssp` writes a scenario as an SSP 1.0 archive: ``SystemStructure.ssd`` with four
 components (the controller, the load PID, the bench and the references, in that order), their
@@ -6,7 +6,8 @@ connections (docs/model.md §5) and the scenario's parameter values bound inline
 under ``resources/``. The master's settings (step, order) go into an annotation of the default
 experiment (``org.pneumatic-cosim.master``); other tools ignore it.
 
-:func:`run_ssp` runs any SSP whose components are FMI 2.0 Co-Simulation FMUs with the project's
+:func:`run_ssp` runs any SSP whose components are FMI 2.0 or FMI 3.0 (:mod:`cosim.execution.fmi3`;
+the two mixed in one system) Co-Simulation FMUs with the project's
 master and its C kernel (:mod:`cosim.execution.master`): components in the order of the file,
 Gauss-Seidel or Jacobi, every connection a copy of a Real output into a Real input, the bound
 parameters set before initialisation. Into its output folder, a
@@ -60,6 +61,7 @@ from ..fmus import build_all
 from ..scenario import Scenario
 from .algorithm import step_times
 from .calls import CONTROLLER, DO_STEP, GET_REAL, SET_REAL
+from .fmi3 import FMI3Slave, is_fmi3
 from .folder import RunFolder
 from .master import Interrupted, Master
 from .recorder import MetricSums, TraceError, TraceWriter
@@ -152,8 +154,14 @@ def _variables(fmu: Path) -> dict[str, Any]:
     return {v.name: v for v in read_model_description(str(fmu)).modelVariables}
 
 
+#: FMPy's type names of a variable the SSP binds as an ``ssv:Integer`` (FMI 2.0's, FMI 3.0's) and
+#: of one it connects as a Real
+INTEGER_TYPES = ("Integer", "Enumeration", "Int32")
+REAL_TYPES = ("Real", "Float64")
+
+
 def _value(var: Any, value: float | int) -> str:
-    if var.type in ("Integer", "Enumeration"):
+    if var.type in INTEGER_TYPES:
         return f'<ssv:Integer value="{int(value)}"/>'
     return f'<ssv:Real value="{float(value)!r}"/>'
 
@@ -179,7 +187,7 @@ def ssd_text(name: str, components: list[Component], connections: list[tuple[str
                 lines.append(f'          <ssd:Connector name={quoteattr(var.name)} kind="{var.causality}">'
                              "<ssc:Real/></ssd:Connector>")
         for key in comp.parameters:
-            tag = "Integer" if variables[key].type in ("Integer", "Enumeration") else "Real"
+            tag = "Integer" if variables[key].type in INTEGER_TYPES else "Real"
             lines.append(f'          <ssd:Connector name={quoteattr(key)} kind="parameter"><ssc:{tag}/>'
                          "</ssd:Connector>")
         lines.append("        </ssd:Connectors>")
@@ -266,6 +274,8 @@ def export_ssp(scenario: Scenario, out: str | Path, fmus: dict[str, Path] | None
     out = Path(out)
     fmus = fmus or build_all()
     components, connections = scenario_components(scenario, fmus)
+    if integer_enumerations and any(is_fmi3(read_model_description(str(c.fmu))) for c in components):
+        raise SSPError("--integer-enumerations rewrites FMI 2.0 archives (for libcosim); these are FMI 3.0")
     if component_order is not None:
         by_name = {c.name: c for c in components}
         if sorted(component_order) != sorted(by_name):
@@ -629,12 +639,12 @@ def _system_master(system: System, path: Path, duration, step, order, timing, ex
         variables = _variables(comp.fmu)
         connected = {o for a, o, _, _ in system.connections if a == comp.name}
         # every Real output is traced, the connected ones and the others (the controller's alpha)
-        outs = tuple(v.name for v in variables.values() if v.causality == "output" and v.type == "Real")
+        outs = tuple(v.name for v in variables.values() if v.causality == "output" and v.type in REAL_TYPES)
         outs += tuple(sorted(connected - set(outs)))
         ins = tuple(i for _, _, b, i in system.connections if b == comp.name)
         for var_name, causality in [*((n, "output") for n in outs), *((n, "input") for n in ins)]:
             var = variables.get(var_name)
-            if var is None or var.causality != causality or var.type != "Real":
+            if var is None or var.causality != causality or var.type not in REAL_TYPES:
                 raise SSPError(f"{path}: component {comp.name!r}: {var_name!r} is not a Real {causality} "
                                f"of {comp.fmu.name}")
         for a, o, b, i in system.connections:
@@ -642,7 +652,7 @@ def _system_master(system: System, path: Path, duration, step, order, timing, ex
                 if i in sources.get(comp.name, {}):
                     raise SSPError(f"{path}: input {comp.name}.{i} has two connections")
                 sources.setdefault(comp.name, {})[i] = f"{a}.{o}"
-        slaves.append(DirectFMUSlave(comp.fmu, comp.name, inputs=ins, outputs=outs))
+        slaves.append(_fmu_slave(comp.fmu, comp.name, ins, outs))
     master = Master(step=step, order=order, start_time=system.start_time, settle=True, timing=timing,
                     exchange_in_initialization=exchange_in_initialization, nanosecond_grid=nanosecond_grid)
     for slave in slaves:
@@ -650,6 +660,13 @@ def _system_master(system: System, path: Path, duration, step, order, timing, ex
     for a, o, b, i in system.connections:
         master.connect(f"{a}.{o}", f"{b}.{i}")
     return master, n_steps
+
+
+def _fmu_slave(fmu: Path, name: str, inputs: tuple[str, ...], outputs: tuple[str, ...]) -> DirectFMUSlave:
+    """The slave of a component: by the FMU's fmiVersion, an FMI 2.0 or an FMI 3.0 Co-Simulation
+    one (:mod:`cosim.execution.fmi3`), both stepped by the C kernel."""
+    cls = FMI3Slave if is_fmi3(read_model_description(str(fmu))) else DirectFMUSlave
+    return cls(fmu, name, inputs=inputs, outputs=outputs)
 
 
 @dataclass

@@ -64,7 +64,9 @@ def test_build_fmu_and_validate_commands(capsys):
     assert cli.main(["build-fmu"]) == 0
     out = capsys.readouterr().out
     paths = dict(line.split(": ", 1) for line in out.strip().splitlines())
-    assert set(paths) == {"ElectropneumaticBench", "LoadForcePID", "PaperReference", "SlidingModeController"}
+    names = {"ElectropneumaticBench", "LoadForcePID", "PaperReference", "SlidingModeController"}
+    assert set(paths) == names | {f"{name} (FMI 3.0)" for name in names}  # --fmi both, the default
+    assert all("/fmi3/" in path for name, path in paths.items() if name.endswith("(FMI 3.0)"))
     for path in paths.values():
         assert cli.main(["validate", path]) == 0
         assert capsys.readouterr().out.strip().endswith("0 problem(s)")

@@ -196,9 +196,15 @@ def test_build_fmu_out_copies_the_fmus_and_says_where(tmp_path, capsys):
     assert cli.main(["build-fmu", "--out", str(out)]) == 0
     paths = dict(line.split(": ", 1) for line in capsys.readouterr().out.strip().splitlines())
     names = ("ElectropneumaticBench", "LoadForcePID", "PaperReference", "SlidingModeController")
-    assert paths == {name: str(out / f"{name}.fmu") for name in names}
-    assert sorted(p.name for p in out.iterdir()) == [f"{name}.fmu" for name in names]
+    assert paths == {**{name: str(out / f"{name}.fmu") for name in names},
+                     **{f"{name} (FMI 3.0)": str(out / "fmi3" / f"{name}.fmu") for name in names}}
+    assert sorted(p.name for p in out.iterdir()) == [f"{name}.fmu" for name in names] + ["fmi3"]
+    assert sorted(p.name for p in (out / "fmi3").iterdir()) == [f"{name}.fmu" for name in names]
     assert cli.main(["validate", paths["ElectropneumaticBench"]]) == 0
+    assert cli.main(["validate", paths["ElectropneumaticBench (FMI 3.0)"]]) == 0
+    capsys.readouterr()
+    assert cli.main(["build-fmu", "--fmi", "2", "--out", str(tmp_path / "two")]) == 0
+    assert sorted(p.name for p in (tmp_path / "two").iterdir()) == [f"{name}.fmu" for name in names]
 
 
 def test_build_fmu_force_does_not_say_cached(tmp_path, monkeypatch):

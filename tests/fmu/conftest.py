@@ -24,6 +24,12 @@ def fmus() -> dict[str, Path]:
 
 
 @pytest.fixture(scope="session")
+def fmus3() -> dict[str, Path]:
+    """The same four FMUs as FMI 3.0 archives, in build/fmus/fmi3, built (or reused) once."""
+    return build_all(ROOT / "build" / "fmus", fmi=3)
+
+
+@pytest.fixture(scope="session")
 def bench_fmu(fmus: dict[str, Path]) -> Path:
     return fmus["ElectropneumaticBench"]
 

@@ -6,6 +6,9 @@ validation answer through the FMI 3.0 entry points."""
 from __future__ import annotations
 
 import ctypes
+import os
+import shutil
+import subprocess
 import zipfile
 from ctypes import byref, c_bool, c_double, c_int, c_int64, c_size_t, c_uint32, c_void_p
 from pathlib import Path
@@ -420,3 +423,48 @@ def test_fmi3_binaries_export_the_fmi3_api_only_and_the_cache_key_covers_the_sou
     assert "fmi3_wrapper.c" in keyed and "fmi3_wrapper.c" not in {f.name for f in build.source_files(RECIPES[name])}
     cc = build.find_compiler()
     assert build.content_hash(RECIPES[name], cc, 3) != build.content_hash(RECIPES[name], cc)
+
+
+# ----------------------------------------------------------------------------------------------
+# An independent FMI 3.0 importer: the Reference FMUs' fmusim (tools/build-fmusim.sh)
+# ----------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(("name", "interface"), [
+    ("ElectropneumaticBench", "cs"), ("ElectropneumaticBench", "me"), ("LoadForcePID", "cs"),
+    ("PaperReference", "cs"), ("SlidingModeController", "cs"),
+])
+def test_fmusim_accepts_and_runs_each_fmi3_archive(fmus3, fmus, tmp_path, name, interface):
+    """fmusim (Reference FMUs v0.0.38) validates each FMI 3.0 archive's modelDescription.xml against
+    its FMI 3.0 schema and checks its variables and ModelStructure, then simulates it: Co-Simulation
+    gives FMPy's FMI 2.0 results to fmusim's 16 printed digits, the bench's Model Exchange with
+    fmusim's CVode (tolerance 1e-9) the Co-Simulation's RK4 trajectory within 1e-5, and nothing is
+    logged at warning or above."""
+    fmusim = os.environ.get("FMUSIM") or shutil.which("fmusim")
+    if not fmusim:
+        pytest.skip("fmusim is not installed ($FMUSIM or fmusim on PATH); tools/build-fmusim.sh builds it from "
+                    "the Reference FMUs' sources")
+    start = {"ElectropneumaticBench": {"u": 2.0}, "LoadForcePID": {"F_ref": 100.0},
+             "SlidingModeController": {"y_ref": 0.01, "dy_ref": 0.02}}.get(name, {})
+    out = tmp_path / "out.csv"
+    args = [fmusim, "--interface-type", interface, "--stop-time", "0.05", "--output-interval", str(H),
+            "--log-level", "warning", "--output-file", str(out)]
+    if interface == "me":
+        args += ["--solver", "cvode", "--tolerance", "1e-9"]
+    for key, value in start.items():
+        args += ["--start-value", key, repr(value)]
+    proc = subprocess.run([*args, str(fmus3[name])], capture_output=True, text=True, timeout=300, check=False)
+    assert proc.returncode == 0, (proc.stdout + proc.stderr)[-2000:]
+    assert proc.stdout.strip() == "" and proc.stderr.strip() == ""
+    theirs = np.genfromtxt(out, delimiter=",", names=True)
+    ours = simulate_fmu(str(fmus[name]), fmi_type="CoSimulation", stop_time=0.05, output_interval=H,
+                        start_values=start)
+    assert len(theirs) == len(ours) == 251
+    assert theirs.dtype.names == ours.dtype.names
+    nonzero = False
+    for column in ours.dtype.names[1:]:
+        scale = max(np.max(np.abs(ours[column])), 1e-300)
+        error = np.max(np.abs(theirs[column] - ours[column])) / scale
+        assert error < (1e-5 if interface == "me" else 1e-15), column
+        nonzero |= bool(np.any(ours[column] != 0.0))
+    assert nonzero

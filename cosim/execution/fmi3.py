@@ -56,6 +56,8 @@ def shim() -> CDLL:
 class FMI3Slave(DirectFMUSlave):
     """An FMI 3.0 Co-Simulation FMU, its steps made by the C kernel as an FMI 2.0 one's are."""
 
+    SET_REAL, GET_REAL = "fmi3SetFloat64", "fmi3GetFloat64"
+
     def __init__(self, path, name, inputs=None, outputs=None, logger=None, reuse: bool = False) -> None:
         super().__init__(path, name, inputs, outputs, logger, reuse)
         if not is_fmi3(self.description):

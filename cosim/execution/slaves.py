@@ -480,6 +480,9 @@ class DirectFMUSlave(FMUSlave):
     the values passed are the same, so results are bit-identical to :class:`FMUSlave`'s.
     """
 
+    #: The FMI functions its failures name (an FMI 3.0 slave's are FMI 3.0's: cosim.execution.fmi3).
+    SET_REAL, GET_REAL = "fmi2SetReal", "fmi2GetReal"
+
     def enter_initialization(self, start_time: float, parameters: Mapping[str, float]) -> None:
         super().enter_initialization(start_time, parameters)
         dll = self._fmu.dll
@@ -504,7 +507,7 @@ class DirectFMUSlave(FMUSlave):
         status = self._c_set(self._component, self._in_vrs, self._n_in, buf)
         RECORD.left()
         if status > 1:  # > fmi2Warning
-            raise SlaveError(f"{self.name}: fmi2SetReal refused {list(values)}{self._last_message()}")
+            raise SlaveError(f"{self.name}: {self.SET_REAL} refused {list(values)}{self._last_message()}")
 
     def do_step(self, t: float, h: float) -> None:
         RECORD.enter(self.index, DO_STEP)
@@ -518,7 +521,7 @@ class DirectFMUSlave(FMUSlave):
         status = self._c_get(self._component, self._out_vrs, self._n_out, self._out_vals)
         RECORD.left()
         if status > 1:
-            raise SlaveError(f"{self.name}: fmi2GetReal failed{self._last_message()}")
+            raise SlaveError(f"{self.name}: {self.GET_REAL} failed{self._last_message()}")
         return self._out_vals[:]
 
     def _last_message(self) -> str:

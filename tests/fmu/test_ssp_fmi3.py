@@ -84,6 +84,9 @@ def test_an_fmi3_slave_refuses_an_fmi2_archive_and_names_its_failures(fmus, fmus
         assert len(controller.get_outputs()) == 1
         with pytest.raises(SlaveError, match=r"step at t = 0 s failed.*not a multiple of the sample period"):
             controller.do_step(0.0, 3e-4)
+        with pytest.raises(SlaveError, match=r"controller: fmi3SetFloat64 refused \[nan\] \(fmi3SetFloat64: refused "
+                                             r"the non-finite value nan for y\.\)"):
+            controller.set_inputs([float("nan")])
         with pytest.raises(SlaveError, match="no parameter"):
             controller.setup(0.0, {"nope": 1.0})
     finally:

@@ -1,4 +1,4 @@
-"""SSP 1.0 systems: the paper experiment exported as one, and SSPs of FMI 2.0 CS FMUs run.
+"""SSP 1.0 systems: the paper experiment exported as one, and SSPs of FMI 2.0 and 3.0 CS FMUs run.
 
 :func:`export_ssp` writes a scenario as an SSP 1.0 archive: ``SystemStructure.ssd`` with four
 components (the controller, the load PID, the bench and the references, in that order), their
@@ -6,9 +6,11 @@ connections (docs/model.md §5) and the scenario's parameter values bound inline
 under ``resources/``. The master's settings (step, order) go into an annotation of the default
 experiment (``org.pneumatic-cosim.master``); other tools ignore it.
 
-:func:`run_ssp` runs an SSP of FMI 2.0 Co-Simulation FMUs (an archive, its unpacked folder or a
-bare ``.ssd``) with the project's master (:mod:`cosim.execution.master`), as docs/model.md §5
-("Another tool's SSP") states: each FMU checked first (:func:`_fmu_info`: FMI 2.0, Co-Simulation,
+:func:`run_ssp` runs an SSP of FMI 2.0 Co-Simulation FMUs, and of FMI 3.0 ones whose connected and
+traced variables are Float64 (:mod:`cosim.execution.fmi3`; the two mixed in one system), given as an
+archive, its unpacked folder or a bare ``.ssd``, with the project's master
+(:mod:`cosim.execution.master`), as docs/model.md §5 ("Another tool's SSP") states: each FMU
+checked first (:func:`_fmu_info`: FMI 2.0 or 3.0, Co-Simulation,
 a binary for this platform, no entry outside it); connections of any FMI 2.0 type, one type at both
 ends; the components stepped in the sequence of the connections and the FMUs' direct dependencies
 (``graph``; this project's export keeps its file order, ``file``), Gauss-Seidel or Jacobi;
@@ -57,7 +59,7 @@ from xml.sax.saxutils import quoteattr
 
 import numpy as np
 from fmpy import platform as fmpy_platform
-from fmpy import read_model_description, sharedLibraryExtension
+from fmpy import platform_tuple, read_model_description, sharedLibraryExtension
 
 from controller.compiled import MODE_CODES, POLICY_CODES, supports
 from controller.fmus import MEASURED, NOMINAL_KEYS, REFERENCE
@@ -68,6 +70,7 @@ from ..scenario import Scenario, bench_parameters
 from .algorithm import sequence as sequence_of
 from .algorithm import step_times
 from .calls import CONTROLLER, DO_STEP, GET_REAL, SET_REAL
+from .fmi3 import FMI3Slave, is_fmi3
 from .folder import RunFolder
 from .master import Interrupted, Master
 from .recorder import MetricSums, TraceError, TraceWriter
@@ -160,8 +163,14 @@ def _variables(fmu: Path) -> dict[str, Any]:
     return {v.name: v for v in read_model_description(str(fmu)).modelVariables}
 
 
+#: FMPy's type names of a variable the SSP binds as an ``ssv:Integer`` (FMI 2.0's, FMI 3.0's) and
+#: of one it connects as a Real
+INTEGER_TYPES = ("Integer", "Enumeration", "Int32")
+REAL_TYPES = ("Real", "Float64")
+
+
 def _value(var: Any, value: float | int) -> str:
-    if var.type in ("Integer", "Enumeration"):
+    if var.type in INTEGER_TYPES:
         return f'<ssv:Integer value="{int(value)}"/>'
     return f'<ssv:Real value="{float(value)!r}"/>'
 
@@ -187,7 +196,7 @@ def ssd_text(name: str, components: list[Component], connections: list[tuple[str
                 lines.append(f'          <ssd:Connector name={quoteattr(var.name)} kind="{var.causality}">'
                              "<ssc:Real/></ssd:Connector>")
         for key in comp.parameters:
-            tag = "Integer" if variables[key].type in ("Integer", "Enumeration") else "Real"
+            tag = "Integer" if variables[key].type in INTEGER_TYPES else "Real"
             lines.append(f'          <ssd:Connector name={quoteattr(key)} kind="parameter"><ssc:{tag}/>'
                          "</ssd:Connector>")
         lines.append("        </ssd:Connectors>")
@@ -274,6 +283,8 @@ def export_ssp(scenario: Scenario, out: str | Path, fmus: dict[str, Path] | None
     out = Path(out)
     fmus = fmus or build_all()
     components, connections = scenario_components(scenario, fmus)
+    if integer_enumerations and any(is_fmi3(read_model_description(str(c.fmu))) for c in components):
+        raise SSPError("--integer-enumerations rewrites FMI 2.0 archives (for libcosim); these are FMI 3.0")
     if component_order is not None:
         by_name = {c.name: c for c in components}
         if sorted(component_order) != sorted(by_name):
@@ -681,6 +692,7 @@ class FMUInfo:
     #: ``dependencies`` attribute is absent depends on every input, FMI 2.0 §2.2.8)
     depends: dict[str, set[str]]
     step_size: float | None  #: its DefaultExperiment stepSize, if it gives one
+    fmi3: bool = False  #: an FMI 3.0 FMU (its Float64 variables are the Reals of the others)
 
 
 def _fmu_info(path: Path, comp: Component) -> FMUInfo:
@@ -705,27 +717,27 @@ def _fmu_info(path: Path, comp: Component) -> FMUInfo:
         raise SSPError(f"{where}: modelDescription.xml is not XML: {exc}") from None
     version = root.get("fmiVersion", "")
     if root.tag == "fmiModelDescription" and version.startswith("1."):
-        raise SSPError(f"{where}: an FMI {version} FMU; this master runs FMI 2.0 Co-Simulation FMUs")
-    if version.startswith("3."):
-        raise SSPError(f"{where}: an FMI {version} FMU; this master runs FMI 2.0 Co-Simulation FMUs")
-    if root.tag != "fmiModelDescription" or version != "2.0":
-        raise SSPError(f"{where}: modelDescription.xml is not an FMI 2.0 model description "
+        raise SSPError(f"{where}: an FMI {version} FMU; this master runs FMI 2.0 and 3.0 Co-Simulation FMUs")
+    if root.tag != "fmiModelDescription" or version not in ("2.0", "3.0"):
+        raise SSPError(f"{where}: modelDescription.xml is not an FMI 2.0 or 3.0 model description "
                        f"(root {root.tag!r}, fmiVersion {version!r})")
     if root.find("CoSimulation") is None:
         kind = ("Model Exchange only" if root.find("ModelExchange") is not None
                 else "neither Co-Simulation nor Model Exchange")
-        raise SSPError(f"{where}: the FMU is {kind}; this master runs FMI 2.0 Co-Simulation FMUs")
+        raise SSPError(f"{where}: the FMU is {kind}; this master runs FMI 2.0 and 3.0 Co-Simulation FMUs")
     try:
         md = read_model_description(str(comp.fmu))
     except Exception as exc:  # FMPy's checks of the description: one line of them
         first = " ".join(str(exc).split())
         raise SSPError(f"{where}: invalid modelDescription.xml: {first[:300]}") from None
-    binary = f"binaries/{fmpy_platform}/{md.coSimulation.modelIdentifier}{sharedLibraryExtension}"
+    fmi3 = version == "3.0"
+    platform = platform_tuple if fmi3 else fmpy_platform  # FMI 3.0 names its folders x86_64-linux, ...
+    binary = f"binaries/{platform}/{md.coSimulation.modelIdentifier}{sharedLibraryExtension}"
     if binary not in names:
         present = sorted({n.split("/")[1] for n in names if n.startswith("binaries/") and n.count("/") >= 2
                           and n.split("/")[1]})
         has = f"it has binaries for {', '.join(present)} only" if present else "it has no binaries"
-        raise SSPError(f"{where}: no {binary} for this platform ({fmpy_platform}); {has}")
+        raise SSPError(f"{where}: no {binary} for this platform ({platform}); {has}")
     variables = {v.name: v for v in md.modelVariables}
     inputs = {v.name for v in md.modelVariables if v.causality == "input"}
     depends = {v.name: set(inputs) for v in md.modelVariables if v.causality == "output"}
@@ -734,7 +746,14 @@ def _fmu_info(path: Path, comp: Component) -> FMUInfo:
             depends[unknown.variable.name] = {d.name for d in unknown.dependencies if d.name in inputs}
     experiment = md.defaultExperiment
     step_size = float(experiment.stepSize) if experiment is not None and experiment.stepSize else None
-    return FMUInfo(variables, depends, step_size)
+    return FMUInfo(variables, depends, step_size, fmi3)
+
+
+def _kind(fmi_type: str) -> str:
+    """The FMI 2.0 name of a variable's type: an FMI 3.0 Float64 or Float32 is a Real, an Int32 an
+    Integer; FMI 2.0's names stay."""
+    return "Real" if fmi_type in ("Float64", "Float32") else "Integer" if fmi_type.startswith(("Int", "UInt")) \
+        else fmi_type
 
 
 def _fits(kind: str, value: object) -> bool:
@@ -835,7 +854,7 @@ def _system_master(system: System, path: Path, duration, step, order, timing, ex
             if var is None or var.causality != causality:
                 raise SSPError(f"{path}: connection {a}.{o} -> {b}.{i}: {var_name!r} is not an {causality} of "
                                f"{comp}'s FMU")
-        if start.type != end.type:
+        if _kind(start.type) != _kind(end.type):
             raise SSPError(f"{path}: connection {a}.{o} -> {b}.{i}: {a}.{o} is {start.type}, {b}.{i} is {end.type}")
         if i in sources.get(b, {}):
             raise SSPError(f"{path}: input {b}.{i} has two connections")
@@ -846,7 +865,7 @@ def _system_master(system: System, path: Path, duration, step, order, timing, ex
             if var is None or var.causality not in ("parameter", "input"):
                 raise SSPError(f"{path}: component {comp.name!r}: the binding {key!r} is not a parameter or an "
                                f"input of {comp.fmu.name}")
-            if not _fits(var.type, value):
+            if not _fits(_kind(var.type), value):
                 raise SSPError(f"{path}: component {comp.name!r}: the binding {key!r}: {value!r} is not a "
                                f"{var.type} value, as {comp.fmu.name} declares it")
     loop = _loop(names, system.connections, infos)
@@ -861,6 +880,15 @@ def _system_master(system: System, path: Path, duration, step, order, timing, ex
         outs = tuple(v.name for v in variables.values() if v.causality == "output")
         outs += tuple(sorted(connected - set(outs)))
         ins = tuple(i for _, _, b, i in system.connections if b == comp.name)
+        if infos[comp.name].fmi3:  # under the kernel through the FMI 3.0 shim: its Float64 variables
+            other = [n for n in (*ins, *sorted(connected)) if variables[n].type not in REAL_TYPES]
+            outs = tuple(n for n in outs if variables[n].type in REAL_TYPES)  # its other outputs untraced
+            if other:
+                kind = variables[other[0]].type
+                raise SSPError(f"{path}: component {comp.name!r}: {other[0]!r} is an FMI 3.0 {kind}; this master "
+                               "connects the Float64 variables of FMI 3.0 FMUs only")
+            slaves.append(FMI3Slave(comp.fmu, comp.name, inputs=ins, outputs=outs))
+            continue
         typed = any(variables[n].type != "Real" for n in (*outs, *ins))
         kind = TypedFMUSlave if typed else DirectFMUSlave
         slaves.append(kind(comp.fmu, comp.name, inputs=ins, outputs=outs))
@@ -885,7 +913,8 @@ def _system_master(system: System, path: Path, duration, step, order, timing, ex
     for a, o, b, i in system.connections:
         master.connect(f"{a}.{o}", f"{b}.{i}")
     details = {"step_from": step_from, "sequence": list(steps_in), "sequence_from": rule,
-               "types": {f"{s.name}.{o}": infos[s.name].variables[o].type for s in slaves for o in s.outputs}}
+               "types": {f"{s.name}.{o}": _kind(infos[s.name].variables[o].type) for s in slaves
+                         for o in s.outputs}}
     return master, n_steps, details
 
 

@@ -309,13 +309,20 @@ GAIN_DESCRIPTION = toys.model_description(toys.GAIN, "g")
     (dict(description='<?xml version="1.0"?><fmiModelDescription fmiVersion="1.0" modelName="Gain" '
                       'modelIdentifier="Gain" guid="g"><ModelVariables/></fmiModelDescription>'), "an FMI 1.0 FMU"),
     (dict(description='<?xml version="1.0"?><fmiModelDescription fmiVersion="3.0" modelName="Gain" '
-                      'instantiationToken="g"><CoSimulation modelIdentifier="Gain"/><ModelVariables/>'
-                      '<ModelStructure/></fmiModelDescription>'), "an FMI 3.0 FMU"),
+                      'instantiationToken="g"><CoSimulation modelIdentifier="Gain"/><ModelVariables>'
+                      '<Float64 name="time" valueReference="0" causality="independent" variability="continuous"/>'
+                      '<Float64 name="y" valueReference="1" causality="output"/></ModelVariables>'
+                      '<ModelStructure><Output valueReference="1"/></ModelStructure></fmiModelDescription>'),
+     "no binaries/x86_64-linux/Gain.so for this platform (x86_64-linux); it has binaries for linux64 only"),
+    (dict(description='<?xml version="1.0"?><fmiModelDescription fmiVersion="3.0" modelName="Gain" '
+                      'instantiationToken="g"><ModelExchange modelIdentifier="Gain"/><ModelVariables/>'
+                      '<ModelStructure/></fmiModelDescription>'), "the FMU is Model Exchange only"),
     (dict(description="<fmiModelDescription fmiVersion="), "modelDescription.xml is not XML"),
     (dict(description=GAIN_DESCRIPTION.replace("<Real start=\"0.0\"/>", "", 1)), "invalid modelDescription.xml"),
     (dict(entries={"/tmp/evil.txt": b"x"}), "the entry '/tmp/evil.txt' is outside the FMU's folder"),
     (dict(entries={"resources/../../evil.txt": b"x"}), "is outside the FMU's folder"),
-], ids=["win64-only", "no-binaries", "model-exchange", "fmi1", "fmi3", "not-xml", "invalid", "absolute", "dotdot"])
+], ids=["win64-only", "no-binaries", "model-exchange", "fmi1", "fmi3-no-binary", "fmi3-me",
+    "not-xml", "invalid", "absolute", "dotdot"])
 def test_an_fmu_this_master_cannot_run_is_one_line_naming_the_archive_and_component(tmp_path, build, expected):
     fmu = toys.build(toys.GAIN, tmp_path / "fmus", **build)
     path = toys.ssp(tmp_path / "bad.ssp", {"bad_one": fmu}, [])

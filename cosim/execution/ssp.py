@@ -39,6 +39,7 @@ import functools
 import io
 import math
 import os
+import re
 import shutil
 import tempfile
 import xml.etree.ElementTree as ET
@@ -545,10 +546,13 @@ def run_ssp(path: str | Path, out_dir: str | Path | None = None, *, duration: fl
     keeps its whole rows; ``isolate=False`` runs them in this process (for a debugger).
     """
     path = Path(path)
+    if path.exists() and not path.is_file() and not path.is_dir():  # a device reads without end: zipfile
+        raise SSPError(f"{path}: not an SSP archive: not a regular file")  # would read /dev/zero until killed
     with StopSignals() as stop, contextlib.ExitStack() as stack:
         work = Path(tempfile.mkdtemp(prefix="cosim-ssp-"))
         stack.callback(shutil.rmtree, work, ignore_errors=True)
         system = _read(path, work)
+        check_bindings(system, path)
         master, n_steps = _system_master(system, path, duration, step, order, timing, exchange_in_initialization,
                                          nanosecond_grid)
         folder = stack.enter_context(RunFolder(out_dir)) if out_dir is not None else None
@@ -591,9 +595,44 @@ def _read(path: Path, work: Path) -> System:
         raise SSPError(f"{path}: {exc}") from None
 
 
+#: The values an FMI 2.0 Integer (fmi2Integer, a C int) holds.
+INT_RANGE = (-(2**31), 2**31 - 1)
+
+
+def check_bindings(system: System, path: Path) -> None:
+    """Each bound parameter against its FMU's model description, before anything runs: one the FMU
+    does not have, a value that is not finite, or, for an Integer or Enumeration, not a whole number
+    in fmi2Integer's range (it was cut to a C int silently) is :class:`SSPError` naming it. An FMU
+    whose model description cannot be read is left to its loading, which says why."""
+    for comp in system.components:
+        if not comp.parameters:
+            continue
+        try:
+            variables = _variables(comp.fmu)
+        except Exception:  # any reader's error: the FMU's loading reports it in one line
+            continue
+        for key, value in comp.parameters.items():
+            where = f"{path}: SystemStructure.ssd: component {comp.name!r}: parameter {key!r}"
+            var = variables.get(key)
+            if var is None or var.causality != "parameter":
+                raise SSPError(f"{where}: {comp.fmu.name} has no such parameter")
+            if not math.isfinite(value):
+                raise SSPError(f"{where}: {value!r} is not a finite number")
+            if var.type in ("Integer", "Enumeration") and (value != int(value) or
+                                                           not INT_RANGE[0] <= value <= INT_RANGE[1]):
+                raise SSPError(f"{where}: {value!r} is not an {var.type} (a whole number in "
+                               f"{INT_RANGE[0]}..{INT_RANGE[1]})")
+
+
 def unpacked_bytes(archive: Path) -> int:
-    """The bytes the zip ``archive`` unpacks to, from its directory (nothing unpacked)."""
+    """The bytes the zip ``archive`` unpacks to, from its directory (nothing unpacked). An entry whose
+    name leaves the archive's folder (absolute, or through ``..``) is refused as zipfile.BadZipFile:
+    FMPy refuses one as it loads the FMU, a failed run instead of a refused input."""
     with zipfile.ZipFile(archive) as zf:
+        for info in zf.infolist():
+            name = info.filename.replace("\\", "/")
+            if name.startswith("/") or re.match(r"^[A-Za-z]:", name) or ".." in name.split("/"):
+                raise zipfile.BadZipFile(f"the entry {name!r} is outside the archive's folder")
         return sum(info.file_size for info in zf.infolist())
 
 

@@ -131,7 +131,8 @@ def run_supervised(work: Callable[[RowSender], Any], after: Callable[[], None], 
     if frames.error is not None:
         raise frames.error
     death = None
-    if os.WIFSIGNALED(exit_status) or os.WEXITSTATUS(exit_status) != 0 or left_late:
+    # exit code 0 without the result is a death too: an FMU that calls exit(0) in a call ends the child
+    if os.WIFSIGNALED(exit_status) or os.WEXITSTATUS(exit_status) != 0 or left_late or frames.result is None:
         component, call, step = RECORD.read()
         sig = os.WTERMSIG(exit_status) if os.WIFSIGNALED(exit_status) else None
         code = os.WEXITSTATUS(exit_status) if os.WIFEXITED(exit_status) else None

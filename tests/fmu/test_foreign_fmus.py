@@ -44,7 +44,8 @@ MODEL_DESCRIPTION = """<?xml version="1.0" encoding="UTF-8"?>
   </ModelStructure>
 </fmiModelDescription>
 """
-FAULTS = {"none": 0, "instantiate": 1, "step_segv": 2, "step_hang": 3, "terminate": 4, "free": 5, "step_exit": 6}
+FAULTS = {"none": 0, "instantiate": 1, "step_segv": 2, "step_hang": 3, "terminate": 4, "free": 5, "step_exit": 6,
+          "step_exit0": 20}
 
 
 def build_fmu(folder: Path, fault: str) -> Path:
@@ -112,6 +113,8 @@ def trace_rows(folder: Path) -> np.ndarray:
     ("instantiate", "faulty: loading its binary (fmi2Instantiate) crashed", "SIGABRT"),
     ("step_segv", f"faulty: fmi2DoStep crashed at t = {FAULT_STEP * H:g} s", "SIGSEGV"),
     ("step_exit", f"faulty: fmi2DoStep crashed at t = {FAULT_STEP * H:g} s", "exit code 3"),
+    # exit(0): the child left cleanly without its result, a traceback before (the adversarial pass)
+    ("step_exit0", f"faulty: fmi2DoStep crashed at t = {FAULT_STEP * H:g} s", "exit code 0"),
 ])
 def test_a_crash_while_running_is_one_line_and_keeps_the_whole_rows(archives, tmp_path, fault, call, when):
     proc, tmp = start(archives[fault], tmp_path)

@@ -433,6 +433,8 @@ def cmd_validate(args: argparse.Namespace) -> int:
     path = Path(args.file)
     if not path.exists():
         raise CliError(f"cosim validate: {path}: no such file")
+    if not path.is_file():  # a folder, or a device: /dev/zero would be read without end
+        raise CliError(f"cosim validate: {path}: not a regular file")
     if path.suffix in (".yaml", ".yml"):
         return _validate_yaml(path)
     if path.suffix != ".fmu":
@@ -687,6 +689,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = p.parse_args(argv)
     if args.command is None:
         p.print_help()
+        return EXIT_BAD_INPUT
+    if getattr(args, "out", None) == "":  # not the default folder: an empty name is no folder at all
+        print(f"cosim {args.command}: --out: an empty path names no folder", file=sys.stderr)
         return EXIT_BAD_INPUT
     try:
         with _signals_alike():

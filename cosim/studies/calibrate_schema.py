@@ -349,8 +349,9 @@ def read_trace(path: Path, fit: list[str]) -> dict[str, np.ndarray]:
     if not all(COLUMN_NAME.fullmatch(name) for name in header):
         raise CalibrationError(f"{source}:1: the first line is not a CSV header of column names "
                                f"(time, u, u_load, {', '.join(FIT_COLUMNS)})")
-    if len(set(header)) != len(header):
-        raise CalibrationError(f"{source}:1: a column is named twice in the header")
+    twice = [name for i, name in enumerate(header) if name in header[:i]]
+    if twice:  # a column name (checked above), not the file's text: named
+        raise CalibrationError(f"{source}:1: column {twice[0]} is named twice in the header")
     needed = [*INPUT_COLUMNS, *fit]
     missing = [name for name in needed if name not in header]
     if missing:

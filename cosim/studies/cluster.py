@@ -50,6 +50,7 @@ import hashlib
 import json
 import math
 import os
+import shutil
 import socket
 import tempfile
 import threading
@@ -440,13 +441,26 @@ def _probe_all(client, digest: str, timeout: float) -> tuple[dict[str, str], dic
 _CLOSING: list[threading.Thread] = []
 
 
+#: The scratch folder of each local cluster open (local_cluster), by the cluster's id.
+_SCRATCH: dict[int, str] = {}
+
+
 def _close(client, cluster) -> None:
-    """Close a pool's client, then its local cluster (if it started one)."""
+    """Close a pool's client, then its local cluster (if it started one) and its scratch folder."""
     try:
         client.close()
     finally:
         if cluster is not None:
-            cluster.close()
+            _close_cluster(cluster)
+
+
+def _close_cluster(cluster) -> None:
+    try:
+        cluster.close()
+    finally:
+        scratch = _SCRATCH.pop(id(cluster), None)
+        if scratch is not None:
+            shutil.rmtree(scratch, ignore_errors=True)
 
 
 def _close_quietly(client, cluster) -> None:
@@ -470,13 +484,22 @@ def local_cluster(workers: int):
     from distributed import LocalCluster
 
     dask.config.set(prefork.dask_config())  # for the nannies' restarts too, not only their start
-    with _ignore_ctrl_c():
-        return LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
-                            dashboard_address="127.0.0.1:0",
-                            # a worker's ERROR lines are its heartbeat failing while the cluster stops
-                            # (after Ctrl-C, on a loaded machine: a traceback on the user's terminal);
-                            # a run's own failure comes back as its result, not as a log line
-                            silence_logs=logging.CRITICAL)
+    # the cluster's scratch space (its dask-scratch-space, the FMUs the workers install) in a folder
+    # of its own, removed when the cluster closes (_close): it was left in the temporary folder
+    scratch = tempfile.mkdtemp(prefix="cosim-dask-")
+    try:
+        with _ignore_ctrl_c(), dask.config.set({"temporary-directory": scratch}):
+            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
+                                   dashboard_address="127.0.0.1:0", local_directory=scratch,
+                                   # a worker's ERROR lines are its heartbeat failing while the cluster stops
+                                   # (after Ctrl-C, on a loaded machine: a traceback on the user's terminal);
+                                   # a run's own failure comes back as its result, not as a log line
+                                   silence_logs=logging.CRITICAL)
+    except BaseException:
+        shutil.rmtree(scratch, ignore_errors=True)
+        raise
+    _SCRATCH[id(cluster)] = scratch
+    return cluster
 
 
 @contextlib.contextmanager
@@ -502,7 +525,7 @@ def open_pool(scheduler: str | None = None, workers: int | None = None, timeout:
             client = Client(scheduler, timeout=min(timeout, 10.0))
     except (OSError, TimeoutError) as exc:
         if cluster is not None:
-            cluster.close()
+            _close_cluster(cluster)
         raise ClusterError(f"cannot reach the Dask scheduler {where}: {exc}") from None
     try:
         try:

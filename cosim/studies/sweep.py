@@ -348,28 +348,33 @@ def run_sweep(
 
         unable = None
         wall0 = time.perf_counter()
+        unreached = False
         try:
             if in_process:
                 _in_process(tasks, fmu_folder, done)
             elif tasks:
                 workers, unable = _on_dask(tasks, fmu_folder, done, scheduler, workers, timeout)
+        except SweepError:  # no scheduler, or none with workers: refused, and no table of nothing written
+            unreached = True
+            raise
         finally:
             bar.close()
             result = SweepResult(sweep, table_rows(sweep, runs, results), out, len(results) - skipped, skipped,
                                  time.perf_counter() - wall0, workers, unable=unable)
             try:
-                out.mkdir(parents=True, exist_ok=True)
-                table_before = previous_text(out / "sweep.csv")
-                result.files.append(write_table(result, out / "sweep.csv"))
-                figures = [out / "pareto.png", out / "spread.png"]
-                unchanged = result.ran == 0 and table_before == previous_text(out / "sweep.csv")
-                if unchanged and all(f.is_file() for f in figures):
-                    result.files += figures  # nothing new to draw (drawing them takes seconds)
-                else:
-                    try:
-                        result.files += write_plots(result, out)  # while the pool closes (its workers stopping)
-                    except (drawing.FigureError, OSError) as exc:  # the table and the runs are written
-                        raise OutputError(f"{out}: cannot draw the figures: {exc}") from exc
+                if not (unreached and not results):
+                    out.mkdir(parents=True, exist_ok=True)
+                    table_before = previous_text(out / "sweep.csv")
+                    result.files.append(write_table(result, out / "sweep.csv"))
+                    figures = [out / "pareto.png", out / "spread.png"]
+                    unchanged = result.ran == 0 and table_before == previous_text(out / "sweep.csv")
+                    if unchanged and all(f.is_file() for f in figures):
+                        result.files += figures  # nothing new to draw (drawing them takes seconds)
+                    else:
+                        try:
+                            result.files += write_plots(result, out)  # while the pool closes (its workers stopping)
+                        except (drawing.FigureError, OSError) as exc:  # the table and the runs are written
+                            raise OutputError(f"{out}: cannot draw the figures: {exc}") from exc
             finally:
                 wait_closed()
         return result

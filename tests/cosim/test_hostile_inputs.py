@@ -4,6 +4,7 @@ file's contents quoted in a message, --workers without bound, a scheduler that i
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -16,9 +17,16 @@ SYNTHETIC = ROOT / "scenarios" / "calibration" / "synthetic.csv"
 SECRET = "root:$y$j9T$SECRETHASHxyz$abc:19000:0:99999:7:::"
 
 
+def limited_memory() -> None:
+    """A command that reads a device without end fails with MemoryError, not the machine's memory."""
+    import resource
+
+    resource.setrlimit(resource.RLIMIT_DATA, (4 * 2**30, 4 * 2**30))
+
+
 def cosim(*args, cwd: Path, timeout: float = 300) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", "cosim", *args], capture_output=True, text=True, cwd=cwd,
-                          timeout=timeout)
+                          timeout=timeout, preexec_fn=limited_memory)
 
 
 def calibration(folder: Path, trace: str, extra: str = "") -> Path:
@@ -122,3 +130,63 @@ def test_a_scheduler_that_is_not_an_address_is_one_line(tmp_path, address):
     assert proc.returncode == 2, proc.stderr
     assert proc.stderr.strip().count("\n") == 0 and "not a Dask scheduler address" in proc.stderr
     assert "Traceback" not in proc.stderr
+
+
+# ------------------------------------------------------------------------------------------
+# Found by the adversarial pass (tools/adversarial_pass.py), each failing before
+# ------------------------------------------------------------------------------------------
+
+
+def test_validate_of_a_device_named_fmu_is_one_line(tmp_path):
+    # FMPy's validator read /dev/zero to its end (its MemoryError came back as an empty "problem")
+    (tmp_path / "zero.fmu").symlink_to("/dev/zero")
+    proc = cosim("validate", "zero.fmu", cwd=tmp_path, timeout=120)
+    assert proc.returncode == 2, proc.stderr[-500:]
+    assert proc.stderr.splitlines() == ["cosim validate: zero.fmu: not a regular file"]
+
+
+@pytest.mark.parametrize("command", [("run",), ("sweep", "sw.yaml"), ("calibrate", "cal.yaml")])
+def test_an_empty_out_is_refused_not_taken_for_the_default_folder(tmp_path, command):
+    # `--out ""` wrote the run into results/<name>, a folder the user never named
+    (tmp_path / "sw.yaml").write_text("name: s\nbase: paper/switching.yaml\ngrid:\n  controller.k1: [2000.0]\n")
+    calibration(tmp_path, str(SYNTHETIC))
+    proc = cosim(*command, "--out", "", cwd=tmp_path, timeout=120)
+    assert proc.returncode == 2, proc.stderr[-500:]
+    assert proc.stderr.splitlines() == [f"cosim {command[0]}: --out: an empty path names no folder"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["cal.yaml", "sw.yaml"]
+
+
+def test_a_column_named_twice_is_named(tmp_path):
+    # "a column is named twice": which one, the user had to find
+    text = synthetic_rows()
+    header, rest = text.split("\n", 1)
+    (tmp_path / "trace.csv").write_text(header + ",y\n" + "".join(line + ",0.0\n" for line in rest.splitlines()))
+    calibration(tmp_path, "trace.csv")
+    both_refuse(tmp_path, "trace.csv:1: column y is named twice in the header")
+
+
+def test_a_sweep_whose_scheduler_cannot_be_reached_writes_nothing(tmp_path):
+    # exit 2, and a sweep.csv of pending rows was written into --out all the same
+    (tmp_path / "sw.yaml").write_text("name: s\nbase: paper/switching.yaml\noverrides: {duration: 0.02}\n"
+                                      "grid:\n  controller.k1: [2000.0]\n")
+    proc = cosim("sweep", "sw.yaml", "--scheduler", "tcp://127.0.0.1:9", "--timeout", "3", "--out", "out",
+                 cwd=tmp_path, timeout=120)
+    assert proc.returncode == 2, proc.stderr
+    [line] = proc.stderr.splitlines()
+    assert line.startswith("cosim: cannot reach the Dask scheduler tcp://127.0.0.1:9")
+    assert not (tmp_path / "out").exists() or list((tmp_path / "out").iterdir()) == []
+
+
+@pytest.mark.fmu
+def test_a_local_cluster_leaves_nothing_in_the_temporary_folder(tmp_path):
+    # Dask's dask-scratch-space (with the FMUs the workers installed) stayed in TMPDIR after the sweep
+    (tmp_path / "sw.yaml").write_text("name: s\nbase: paper/switching.yaml\n"
+                                      "overrides: {duration: 0.02, output: {plots: false}}\n"
+                                      "grid:\n  controller.k1: [2000.0]\n")
+    scratch = tmp_path / "tmp"
+    scratch.mkdir()
+    proc = subprocess.run([sys.executable, "-m", "cosim", "sweep", "sw.yaml", "--workers", "1", "--out", "out"],
+                          capture_output=True, text=True, cwd=tmp_path, timeout=300,
+                          env={**os.environ, "TMPDIR": str(scratch)})
+    assert proc.returncode == 0, proc.stderr
+    assert list(scratch.iterdir()) == []

@@ -60,7 +60,7 @@ from ..execution.slaves import DirectFMUSlave
 from ..fmus import build_all
 from ..reports import calibration_figures, table
 from .calibrate_schema import Calibration, CalibrationError, checked_bench, checked_trace, load_calibration
-from .cluster import ClusterError, Pool, fmu_folder, open_pool, run_batch
+from .cluster import ClusterError, Pool, fmu_folder, open_pool, run_batch, stopped
 from .sweep import Progress
 from .sweep_schema import nest
 
@@ -292,6 +292,8 @@ def _metric_residuals(problem: dict[str, Any], point: dict[str, float]) -> tuple
         # one run on this process's reusable slaves, as a sweep's batch runs them
         [result] = run_batch([data], fmus=problem["fmu_dir"])
         metrics = result["metrics"]
+        if metrics["status"] == "interrupted":  # a signal stopped the run (in this process): the search stops
+            raise stopped(metrics)
         if metrics["status"] != "ok":
             raise RuntimeError(f"{target['label']}: {metrics['status']}: {metrics.get('error')}")
         runs[target["name"]] = metrics

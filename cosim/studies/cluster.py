@@ -50,7 +50,9 @@ import hashlib
 import json
 import math
 import os
+import re
 import shutil
+import signal
 import socket
 import tempfile
 import threading
@@ -118,6 +120,10 @@ class FMUBundle(WorkerPlugin):
     def setup(self, worker) -> None:
         # the parent of a worker's own folder is its machine's scratch space, shared by its workers
         install_fmus(self, Path(worker.local_directory).parent)
+        # the worker's temporary files (a run's folder, its FMUs unpacked) in its own folder: a worker
+        # stopped in the middle of a run (Ctrl-C on the sweep) left them in TMPDIR; this folder goes
+        # with the worker, and a local cluster's scratch space with the cluster (_close_cluster)
+        tempfile.tempdir = worker.local_directory
 
 
 def install_fmus(bundle: FMUBundle, root: Path) -> Path:
@@ -187,6 +193,16 @@ def run_batch(
         if result["metrics"].get("status") == "interrupted":
             break
     return results
+
+
+def stopped(metrics: dict[str, Any]) -> KeyboardInterrupt:
+    """The stop of a sweep or calibration run in this process, whose run a signal interrupted: a
+    KeyboardInterrupt with that signal (``signum``; the command exits 128 + it). A SIGTERM was said
+    as SIGINT (exit 130), and a calibration took its interrupted run for a bad point (exit 1)."""
+    found = re.search(r"interrupted by (SIG[A-Z]+)", metrics.get("error") or "")
+    stop = KeyboardInterrupt()
+    stop.signum = signal.Signals[found.group(1)] if found else signal.SIGINT
+    return stop
 
 
 def _run_one(data: dict[str, Any], want: set[str], folder: Path | None) -> dict[str, Any]:

@@ -48,7 +48,7 @@ from ..fmus import build_all
 from ..reports import drawing
 from ..reports.plots import import_matplotlib_meanwhile
 from ..reports.sweep_figures import METRICS, SweepFigures, bases, ok_values
-from .cluster import ClusterError, open_pool, run_batch, wait_closed
+from .cluster import ClusterError, open_pool, run_batch, stopped, wait_closed
 from .sweep_schema import Distribution, MonteCarlo, Sweep, SweepError, load_sweep, nest
 
 SWEEP_OUTPUT_DEFAULTS = {"output": {"trace": False, "plots": False}}
@@ -278,7 +278,8 @@ def _in_process(tasks: list[tuple[Run, Path]], fmu_dir: str, done: Callable[[Run
         result = run_batch([run.data], want=("files",), fmus=fmu_dir)[0]
         done(run, result)
         if result["metrics"].get("status") == "interrupted":  # Ctrl-C reached the master, not us
-            raise KeyboardInterrupt
+            raise stopped(result["metrics"])
+
 
 
 def _on_dask(tasks: list[tuple[Run, Path]], fmu_dir: str, done: Callable[[Run, dict], None],

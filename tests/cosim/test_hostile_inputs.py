@@ -5,8 +5,10 @@ file's contents quoted in a message, --workers without bound, a scheduler that i
 from __future__ import annotations
 
 import os
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -190,3 +192,67 @@ def test_a_local_cluster_leaves_nothing_in_the_temporary_folder(tmp_path):
                           env={**os.environ, "TMPDIR": str(scratch)})
     assert proc.returncode == 0, proc.stderr
     assert list(scratch.iterdir()) == []
+
+
+def held_sweep(tmp_path: Path, *options: str) -> tuple[subprocess.Popen, Path, Path]:
+    """A sweep of two short runs with figures, held at its first run's setup (COSIM_TEST_HOLD)."""
+    (tmp_path / "sw.yaml").write_text("name: s\nbase: paper/switching.yaml\n"
+                                      "overrides: {duration: 0.02, output: {plots: true}}\n"
+                                      "grid:\n  controller.k1: [2000.0, 3000.0]\n")
+    scratch, err = tmp_path / "tmp", tmp_path / "err.txt"
+    scratch.mkdir()
+    env = {**os.environ, "TMPDIR": str(scratch), "COSIM_TEST_HOLD": "setup"}
+    with err.open("w") as f:
+        proc = subprocess.Popen([sys.executable, "-m", "cosim", "sweep", "sw.yaml", *options, "--out", "out"],
+                                cwd=tmp_path, env=env, stdout=subprocess.DEVNULL, stderr=f,
+                                preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    deadline = time.monotonic() + 120
+    while "test hold at setup" not in err.read_text():
+        assert time.monotonic() < deadline and proc.poll() is None, err.read_text()
+        time.sleep(0.05)
+    return proc, err, scratch
+
+
+@pytest.mark.fmu
+def test_sigterm_stopping_an_in_process_sweep_exits_143(tmp_path):
+    # the run noted SIGTERM, the sweep re-raised a plain KeyboardInterrupt: "interrupted by SIGINT", 130
+    proc, err, _ = held_sweep(tmp_path, "--in-process")
+    proc.send_signal(signal.SIGTERM)
+    assert proc.wait(timeout=120) == 128 + signal.SIGTERM, err.read_text()
+    lines = [ln for ln in err.read_text().splitlines() if "test hold" not in ln]
+    assert lines == ["cosim: interrupted by SIGTERM"]
+
+
+@pytest.mark.fmu
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_a_sweep_stopped_while_a_worker_runs_leaves_nothing_in_the_temporary_folder(tmp_path, sig):
+    # the worker, stopped with its cluster in the middle of a run, left the run's folder (cosim-run-*)
+    proc, err, scratch = held_sweep(tmp_path, "--workers", "1")
+    proc.send_signal(sig)
+    assert proc.wait(timeout=120) == 128 + sig, err.read_text()
+    assert list(scratch.iterdir()) == []
+
+
+@pytest.mark.fmu
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_a_signal_during_a_metrics_calibrations_run_stops_the_calibration(tmp_path, sig):
+    # the interrupted run was taken for a bad point: "no evaluation ran", exit 1
+    (tmp_path / "s.yaml").write_text("name: q\nextends: paper/switching.yaml\nduration: 0.2\n"
+                                     "output: {plots: false}\n")
+    (tmp_path / "cal.yaml").write_text("name: c\ntargets:\n  - scenario: s.yaml\n    metrics: {energy: {target: 0.5}}\n"
+                                       "parameters:\n  bench.u_db: [0.0, 0.5]\n"
+                                       "optimizer: {method: least_squares, evaluations: 3}\n")
+    err = tmp_path / "err.txt"
+    with err.open("w") as f:
+        proc = subprocess.Popen([sys.executable, "-m", "cosim", "calibrate", "cal.yaml", "--in-process",
+                                 "--out", "out"], cwd=tmp_path, env={**os.environ, "COSIM_TEST_HOLD": "setup"},
+                                stdout=subprocess.DEVNULL, stderr=f,
+                                preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    deadline = time.monotonic() + 120
+    while "test hold at setup" not in err.read_text():
+        assert time.monotonic() < deadline and proc.poll() is None, err.read_text()
+        time.sleep(0.05)
+    proc.send_signal(sig)
+    assert proc.wait(timeout=120) == 128 + sig, err.read_text()
+    lines = [ln for ln in err.read_text().splitlines() if "test hold" not in ln]
+    assert lines == [f"cosim: interrupted by {signal.Signals(sig).name}"]

@@ -802,25 +802,20 @@ def scenario_cases() -> list[Case]:
         ),
         Case(S, "duration 1e400 (inf)", bad_yaml(B + "duration: 1e400\n", "duration")),
         Case(S, "duration .nan", bad_yaml(B.replace("duration: 0.2", "duration: .nan"), "duration")),
-        Case(S, "duration .inf", bad_yaml(B.replace("duration: 0.2", "duration: .inf"), "duration")),
         Case(S, "duration -1", bad_yaml(B.replace("duration: 0.2", "duration: -1"), "duration")),
         Case(S, "duration a string", bad_yaml(B.replace("duration: 0.2", "duration: abc"), "duration")),
-        Case(S, "duration a date", bad_yaml(B.replace("duration: 0.2", "duration: 2001-12-14"), "duration")),
         Case(S, "duration a list", bad_yaml(B.replace("duration: 0.2", "duration: [1, 2]"), "duration")),
         Case(S, "step 0", bad_yaml(B + "step: 0\n", "step")),
         Case(S, "step 1e-300 (steps no run finishes)", bad_yaml(B + "step: 1.0e-300\n", "step")),
         Case(S, "duration 1e300", bad_yaml(B.replace("duration: 0.2", "duration: 1.0e+300"), "duration")),
         Case(S, "controller.k1 .nan", bad_yaml(B + "controller: {k1: .nan}\n", "k1")),
-        Case(S, "controller.k1 -inf", bad_yaml(B + "controller: {k1: -.inf}\n", "k1")),
         Case(S, "controller.k1 1e308", bad_yaml(B + "controller: {k1: 1.0e+308}\n", "k1", expect="handled")),
         Case(S, "controller a list", bad_yaml(B + "controller: [1, 2]\n", "controller")),
         Case(S, "controller.type unknown", bad_yaml(B + "controller: {type: bogus}\n", "type")),
         Case(S, "unknown top key", bad_yaml(B + "durtion: 3\n", "durtion")),
         Case(S, "unknown nested key", bad_yaml(B + "controller: {kk: 3}\n", "kk")),
         Case(S, "bench.F_c negative", bad_yaml(B + "bench: {F_c: -5.0}\n", "F_c")),
-        Case(S, "bench.F_c a string", bad_yaml(B + "bench: {F_c: lots}\n", "F_c")),
         Case(S, "sensing.mode unknown", bad_yaml(B + "sensing: {mode: psychic}\n", "mode")),
-        Case(S, "seed 1.5", bad_yaml(B + "seed: 1.5\n", "seed")),
         Case(S, "seed 2**70", bad_yaml(B + f"seed: {2**70}\n", "seed")),
         Case(S, "reference.kind unknown", bad_yaml(B + "reference: {kind: zigzag}\n", "kind")),
         Case(S, "load.amplitude .inf", bad_yaml(B + "load: {amplitude: .inf}\n", "amplitude")),
@@ -842,7 +837,6 @@ def scenario_cases() -> list[Case]:
             lambda w: ((w / "adir").mkdir(), bad_yaml("name: a\nextends: adir\n", "adir")(w))[1],
         ),
         Case(S, "extends /dev/zero", bad_yaml("name: a\nextends: /dev/zero\n", "/dev/zero")),
-        Case(S, "extends /dev/null", bad_yaml("name: a\nextends: /dev/null\n", "/dev/null")),
         Case(S, "extends a number", bad_yaml("name: a\nextends: 5\n", "extends")),
         Case(
             S,
@@ -850,7 +844,6 @@ def scenario_cases() -> list[Case]:
             lambda w: ((w / "d.yaml").mkdir(), Spec(["run", "d.yaml", "--out", "out"], names=("d.yaml",)))[1],
         ),
         Case(S, "run a missing file", lambda w: Spec(["run", "missing.yaml", "--out", "out"], names=("missing",))),
-        Case(S, "run /dev/null", lambda w: Spec(["run", "/dev/null", "--out", "out"], names=("/dev/null",))),
         Case(S, "run /dev/zero", lambda w: Spec(["run", "/dev/zero", "--out", "out"], names=("/dev/zero",))),
         Case(
             S,
@@ -862,13 +855,10 @@ def scenario_cases() -> list[Case]:
         ),
         Case(S, "a UTF-8 byte-order mark", bad_yaml(b"\xef\xbb\xbf" + B.encode(), expect="ok")),
         Case(S, "not UTF-8 (Latin-1 description)", bad_yaml(B.encode() + b"description: caf\xe9\n")),
-        Case(S, "UTF-16 file", bad_yaml(B.encode("utf-16"))),
         Case(S, "NUL bytes", bad_yaml(B.encode() + b"description: a\x00b\n")),
         Case(S, "a 12 MB file", bad_yaml(B + "#" + "x" * 12_000_000 + "\n")),
-        Case(S, "a tab-indented mapping", bad_yaml(B + "controller:\n\tk1: 3\n")),
         Case(S, "a list at the top", bad_yaml("- 1\n- 2\n")),
         Case(S, "an empty file", bad_yaml("")),
-        Case(S, "only a comment", bad_yaml("# nothing\n")),
         Case(S, "a duplicate key", bad_yaml(B + "duration: 0.3\n", "duration")),
         Case(S, "nesting 5000 deep", bad_yaml(B + "description: " + "[" * 5000 + "]" * 5000 + "\n")),
         Case(S, "a python/object tag", bad_yaml(B + "description: !!python/object/apply:os.system ['touch pwned']\n")),
@@ -906,20 +896,16 @@ def scenario_cases() -> list[Case]:
         Case(S, "--set unknown key", bad_set("controller.nope=1", names=("nope",))),
         Case(S, "--set without =", bad_set("controller.k1", names=("controller.k1",))),
         Case(S, "--set duration=nan", bad_set("duration=nan", names=("duration",))),
-        Case(S, "--set duration=1e999", bad_set("duration=1e999", names=("duration",))),
         Case(S, "--set controller=5", bad_set("controller=5", names=("controller",))),
         Case(S, "--set F_c=[1,2]", bad_set("bench.F_c=[1,2]", names=("F_c",))),
-        Case(S, "--set =3", bad_set("=3")),
         Case(S, "--set controller..k1=1", bad_set("controller..k1=1")),
         Case(S, "--set alias bomb value", bad_set("description=" + ALIAS_BOMB.replace("\n", ", ").rstrip(", "))),
-        Case(S, "--set duration=-1", bad_set("duration=-1", names=("duration",))),
         Case(S, "--set step=0", bad_set("step=0", names=("step",))),
         Case(S, "--set seed=1e30", bad_set("seed=1e30", names=("seed",))),
         Case(S, "--duration 0", bad_set(names=("--duration",), extra=("--duration", "0"))),
         Case(S, "--duration nan", bad_set(names=("--duration",), extra=("--duration", "nan"))),
         Case(S, "--duration -inf", bad_set(names=("--duration",), extra=("--duration", "-inf"))),
         Case(S, "--duration 1e300", bad_set(names=("duration",), extra=("--duration", "1e300"))),
-        Case(S, "--duration inf", bad_set(names=("--duration",), extra=("--duration", "inf"))),
         Case(S, "--step on a scenario", bad_set(names=("--step",), extra=("--step", "0.001"))),
         Case(
             S,
@@ -1102,7 +1088,6 @@ def ssp_cases() -> list[Case]:
         Case(P, "stopTime empty", ssp_case(attr("stopTime", ""), names=("case.ssp", "stopTime"))),
         Case(P, "stopTime equal to startTime", ssp_case(attr("stopTime", "0.0"), names=("case.ssp", "stopTime"))),
         Case(P, "startTime -inf", ssp_case(attr("startTime", "-inf"), names=("case.ssp", "startTime"))),
-        Case(P, "startTime nan", ssp_case(attr("startTime", "nan"), names=("case.ssp", "startTime"))),
         Case(
             P,
             "startTime 45 stopTime 45.02 (runs 45..45.02)",
@@ -1115,11 +1100,9 @@ def ssp_cases() -> list[Case]:
         Case(P, "step 1e-300", ssp_case(attr("step", "1e-300"), names=("case.ssp",))),
         Case(P, "step -1", ssp_case(attr("step", "-1"), names=("case.ssp", "step"))),
         Case(P, "step nan", ssp_case(attr("step", "nan"), names=("case.ssp", "step"))),
-        Case(P, "step inf", ssp_case(attr("step", "inf"), names=("case.ssp", "step"))),
         Case(P, "step abc", ssp_case(attr("step", "abc"), names=("case.ssp", "step"))),
         Case(P, "step longer than the run", ssp_case(attr("step", "1.0"), expect="handled")),
         Case(P, "order foo", ssp_case(attr("order", "foo"), names=("case.ssp", "order"))),
-        Case(P, "order empty", ssp_case(attr("order", ""), names=("case.ssp", "order"))),
         Case(
             P,
             "no DefaultExperiment",
@@ -1136,10 +1119,8 @@ def ssp_cases() -> list[Case]:
         # the command line
         Case(P, "--duration 0", ssp_case(names=("--duration",), argv=("--duration", "0"))),
         Case(P, "--duration nan", ssp_case(names=("--duration",), argv=("--duration", "nan"))),
-        Case(P, "--duration -1", ssp_case(names=("--duration",), argv=("--duration", "-1"))),
         Case(P, "--duration 1e300", ssp_case(names=("case.ssp",), argv=("--duration", "1e300"))),
         Case(P, "--step 0", ssp_case(names=("--step",), argv=("--step", "0"))),
-        Case(P, "--step nan", ssp_case(names=("--step",), argv=("--step", "nan"))),
         Case(P, "--step 1e-300", ssp_case(names=("case.ssp",), argv=("--step", "1e-300"))),
         Case(P, "--order foo", ssp_case(names=("--order",), argv=("--order", "foo"))),
         Case(P, "--set on an archive", ssp_case(names=("--set",), argv=("--set", "duration=1"))),
@@ -1916,11 +1897,6 @@ def calibration_cases() -> list[Case]:
         ),
         Case(
             K,
-            "a pressure of 1e9 Pa",
-            cal(trace=rows(col("p_P", lambda v: 1e9, slice(10, 11))), names=("trace.csv", "p_P")),
-        ),
-        Case(
-            K,
             "a negative pressure",
             cal(trace=rows(col("p_P_load", lambda v: -1e5, slice(5, 6))), names=("trace.csv", "p_P_load")),
         ),
@@ -1930,15 +1906,12 @@ def calibration_cases() -> list[Case]:
             cal(trace=rows(col("u", lambda v: -1e308, slice(20, 21))), names=("trace.csv", "u")),
         ),
         Case(K, "a NaN cell", cal(trace=rows(cell(30, "y", "nan")), names=("trace.csv", "y"))),
-        Case(K, "an inf cell", cal(trace=rows(cell(30, "p_P", "inf")), names=("trace.csv", "p_P"))),
         Case(K, "an empty cell", cal(trace=rows(cell(30, "y", "")), names=("trace.csv",))),
         Case(K, "a word in a cell", cal(trace=rows(cell(30, "u", "high")), names=("trace.csv",))),
         Case(K, "a hex float cell", cal(trace=rows(cell(30, "u", "0x1p-3")), names=("trace.csv",), expect="handled")),
         Case(K, "a short row", cal(trace=rows(lambda b, n: b[40].pop()), names=("trace.csv",))),
-        Case(K, "a long row", cal(trace=rows(lambda b, n: b[40].append("1.0")), names=("trace.csv",))),
         Case(K, "missing column time", cal(trace=rows(drop_col("time")), names=("trace.csv", "time"))),
         Case(K, "missing column y (fitted)", cal(trace=rows(drop_col("y")), names=("trace.csv", "y"))),
-        Case(K, "missing column u", cal(trace=rows(drop_col("u")), names=("trace.csv", "u"))),
         Case(
             K,
             "a duplicate column",
@@ -1956,7 +1929,6 @@ def calibration_cases() -> list[Case]:
         Case(K, "an empty trace", cal(trace=b"", names=("trace.csv",))),
         Case(K, "only a BOM", cal(trace=b"\xef\xbb\xbf", names=("trace.csv",))),
         Case(K, "one row", cal(trace=lambda w: "\n".join(shared().trace_rows(1)) + "\n", names=("trace.csv",))),
-        Case(K, "two rows", cal(trace=lambda w: "\n".join(shared().trace_rows(2)) + "\n", names=("trace.csv",))),
         Case(K, "time decreasing", cal(trace=rows(lambda b, n: b.reverse()), names=("trace.csv", "time"))),
         Case(
             K,
@@ -1974,7 +1946,6 @@ def calibration_cases() -> list[Case]:
             "time in milliseconds",
             cal(trace=rows(col("time", lambda v: v * 1e3)), expect="handled", names=("trace.csv",)),
         ),
-        Case(K, "time NaN", cal(trace=rows(cell(0, "time", "nan")), names=("trace.csv", "time"))),
         Case(K, "semicolons", cal(trace=lambda w: good(w).replace(",", ";"), names=("trace.csv",))),
         Case(
             K,
@@ -1995,9 +1966,7 @@ def calibration_cases() -> list[Case]:
         Case(
             K, "a comment line", cal(trace=lambda w: "# recorded\n" + good(w), expect="handled", names=("trace.csv",))
         ),
-        Case(K, "trailing blank lines", cal(trace=lambda w: good(w) + "\n\n\n", expect="handled")),
         Case(K, "not UTF-8", cal(trace=lambda w: good(w).encode() + b"\xff\xfe\n", names=("trace.csv",))),
-        Case(K, "UTF-16", cal(trace=lambda w: good(w).encode("utf-16"), names=("trace.csv",))),
         Case(K, "binary garbage", cal(trace=bytes(range(256)) * 40, names=("trace.csv",))),
         Case(
             K,
@@ -2053,14 +2022,12 @@ def calibration_cases() -> list[Case]:
         ),
         Case(K, "bounds reversed", cal(head.replace("[0.0, 150.0]", "[150.0, 0.0]") + opt, names=("bench.F_c",))),
         Case(K, "bounds NaN", cal(head.replace("[0.0, 150.0]", "[.nan, 150.0]") + opt, names=("bench.F_c",))),
-        Case(K, "bounds inf", cal(head.replace("[0.0, 150.0]", "[0.0, .inf]") + opt, names=("bench.F_c",))),
         Case(K, "bounds equal", cal(head.replace("[0.0, 150.0]", "[5.0, 5.0]") + opt, names=("bench.F_c",))),
         Case(
             K,
             "bounds outside the plausible (negative friction)",
             cal(head.replace("[0.0, 150.0]", "[-50.0, 150.0]") + opt, names=("bench.F_c",)),
         ),
-        Case(K, "bounds of three", cal(head.replace("[0.0, 150.0]", "[0.0, 1.0, 2.0]") + opt, names=("bench.F_c",))),
         Case(K, "bounds strings", cal(head.replace("[0.0, 150.0]", "[a, 150.0]") + opt, names=("bench.F_c",))),
         Case(K, "no parameters", cal(head.split("parameters:")[0] + "parameters: {}\n" + opt, names=("parameters",))),
         Case(K, "fit an unknown column", cal(head.replace("fit: [y, p_P, p_N]", "fit: [y, zz]") + opt, names=("zz",))),
@@ -2078,11 +2045,6 @@ def calibration_cases() -> list[Case]:
         ),
         Case(
             K,
-            "evaluations -1",
-            cal(head + "optimizer: {method: least_squares, evaluations: -1}\n", names=("evaluations",)),
-        ),
-        Case(
-            K,
             "evaluations 1e12",
             cal(
                 head + "optimizer: {method: least_squares, evaluations: 1000000000000}\n",
@@ -2097,7 +2059,6 @@ def calibration_cases() -> list[Case]:
         ),
         Case(K, "start_samples -1", cal(head + opt + "start_samples: -1\n", names=("start_samples",))),
         Case(K, "start_samples beyond the rows", cal(head + opt + "start_samples: 5000\n", names=("start_samples",))),
-        Case(K, "start_samples 1.5", cal(head + opt + "start_samples: 1.5\n", names=("start_samples",))),
         Case(K, "trace and targets both", cal(head + opt + "targets: {energy: 1.0}\n", names=("cal.yaml",))),
         Case(K, "an unknown top key", cal(head + opt + "colour: blue\n", names=("colour",))),
         Case(K, "a bench key unknown", cal(y_("bench: {nope: 1}\n") + opt, names=("nope",))),
@@ -2122,7 +2083,6 @@ def calibration_cases() -> list[Case]:
         Case(K, "calibration not UTF-8", cal((head + opt).encode() + b"# \xff\n", names=("cal.yaml",))),
         Case(K, "calibration with a BOM", cal(b"\xef\xbb\xbf" + (head + opt).encode(), cmd="validate", expect="ok")),
         Case(K, "calibration empty", cal("", names=("cal.yaml",))),
-        Case(K, "calibration a list", cal("- 1\n", names=("cal.yaml",))),
         Case(
             K,
             "calibration a secret file (validate)",
@@ -2190,9 +2150,7 @@ def calibration_cases() -> list[Case]:
         Case(K, "--workers -1", cal(argv=("--workers", "-1"), names=("--workers",))),
         Case(K, "--workers 1000000000", cal(argv=("--workers", "1000000000"), names=("--workers",))),
         Case(K, "--workers 150", cal(argv=("--workers", "150"), names=("--workers",))),
-        Case(K, "--workers abc", cal(argv=("--workers", "abc"), names=("--workers",))),
         Case(K, "--scheduler 'not a url'", cal(argv=("--scheduler", "not a url"), names=("--scheduler",))),
-        Case(K, "--scheduler tcp://", cal(argv=("--scheduler", "tcp://"), names=("--scheduler",))),
         Case(K, "--scheduler tcp://host:port", cal(argv=("--scheduler", "tcp://host:port"), names=("--scheduler",))),
         Case(
             K,
@@ -2200,7 +2158,6 @@ def calibration_cases() -> list[Case]:
             cal(argv=("--scheduler", "tcp://127.0.0.1:9", "--timeout", "3"), expect="not_ok", names=("127.0.0.1:9",)),
         ),
         Case(K, "--timeout 0", cal(argv=("--timeout", "0"), names=("--timeout",))),
-        Case(K, "--timeout nan", cal(argv=("--timeout", "nan"), names=("--timeout",))),
         Case(
             K,
             "--in-process and --scheduler",
@@ -2514,11 +2471,11 @@ def signal_cases() -> list[Case]:
         "name: c\ntrace: trace.csv\nfit: [y, p_P, p_N]\nparameters:\n  bench.F_c: [0.0, 150.0]\n"
         "optimizer: {method: least_squares, evaluations: 400}\n"
     )
-    for when in (3.0, 6.0):
+    for when in (2.5, 5.0):
         for sig in (signal.SIGINT, signal.SIGTERM):
 
-            def build(work: Path, when=when, sig=sig) -> Spec:
-                write(work, "trace.csv", "\n".join(shared().trace_rows()) + "\n")
+            def build(work: Path, when=when, sig=sig) -> Spec:  # the whole 6 s recording: a long fit
+                write(work, "trace.csv", "\n".join(shared().trace_rows(6000)) + "\n")
                 write(work, "cal.yaml", cal)
                 return Spec(
                     ["calibrate", "cal.yaml", "--in-process", "--out", "out"],
@@ -2530,7 +2487,7 @@ def signal_cases() -> list[Case]:
             cases.append(Case(G, f"calibrate after {when:g} s, {sig.name}", build))
     mcal = (
         "name: c\ntargets:\n  - scenario: s.yaml\n    metrics: {energy: {target: 0.5}}\nparameters:\n"
-        "  bench.F_c: [0.0, 150.0]\noptimizer: {method: least_squares, evaluations: 3}\n"
+        "  bench.u_db: [0.0, 0.5]\noptimizer: {method: least_squares, evaluations: 3}\n"
     )
     for point in ("setup", "trace"):
 

@@ -27,7 +27,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from . import scenario as sc
-from .execution.run import RunResult, run_scenario
+from .execution.run import NotAFolderError, RunResult, run_scenario
 from .reports import index_page
 from .reports import table as table_report
 from .reports.run_figures import RUN_FIGURES
@@ -151,7 +151,10 @@ def run(scenario: str | Path | Scenario = "paper/switching", *, out: str | Path 
     Raises :class:`ScenarioError` for a bad scenario or override; a run that fails is a
     :class:`Result` whose ``status`` says so."""
     loaded = load(scenario, **overrides)
-    result = run_scenario(loaded, out, plots=plots, keep_trace=True, figures=RUN_FIGURES)
+    try:
+        result = run_scenario(loaded, out, plots=plots, keep_trace=True, figures=RUN_FIGURES)
+    except NotAFolderError as exc:  # a mistake in the call, refused before the run: the API's one error type
+        raise ScenarioError(f"out: {exc}") from None
     if out is not None and result.status != "interrupted":
         index_page.write(Path(out), result.metrics, loaded.controller.type)
     return Result(result)
@@ -179,6 +182,12 @@ class SweepResult:
         return self.result.failed
 
 
+def _check_workers(workers: int | None) -> None:
+    """``workers`` as the command's --workers: a local cluster of none ran the sweep on one per core."""
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
+        raise ScenarioError(f"workers: must be a whole number of at least 1 (got {workers!r})")
+
+
 def sweep(path: str | Path, *, out: str | Path | None = None, workers: int | None = None,
           scheduler: str | None = None, in_process: bool = False, retry_failed: bool = False) -> SweepResult:
     """Run the sweep file ``path`` (a path, or a shipped one's name: ``"sweeps/eps-bands"``; see
@@ -187,6 +196,7 @@ def sweep(path: str | Path, *, out: str | Path | None = None, workers: int | Non
     folders go to a temporary folder, removed at the end; the table stays in the result."""
     from .studies.sweep import run_sweep  # deferred: Dask, about 0.25 s
 
+    _check_workers(workers)
     path = sc.find(path)
     if out is not None:
         return SweepResult(run_sweep(path, out, scheduler=scheduler, workers=workers, in_process=in_process,
@@ -204,6 +214,7 @@ def calibrate(path: str | Path, *, out: str | Path | None = None, workers: int |
     ``status``). Without ``out`` its files go to a temporary folder, removed at the end."""
     from .studies.calibrate import run_calibration  # deferred: Dask and SciPy, about 0.25 s
 
+    _check_workers(workers)
     path = sc.find(path)
     if out is not None:
         return run_calibration(path, out, scheduler=scheduler, workers=workers, in_process=in_process,

@@ -256,3 +256,20 @@ def test_a_signal_during_a_metrics_calibrations_run_stops_the_calibration(tmp_pa
     assert proc.wait(timeout=120) == 128 + sig, err.read_text()
     lines = [ln for ln in err.read_text().splitlines() if "test hold" not in ln]
     assert lines == [f"cosim: interrupted by {signal.Signals(sig).name}"]
+
+
+def test_the_api_refuses_an_out_that_is_a_file_and_no_workers_with_its_one_error(tmp_path):
+    # cosim.run(out=a file) raised NotAFolderError, which cosim does not export; cosim.sweep(workers=0)
+    # ran the sweep on one worker a core, as if no number were given
+    import cosim
+
+    (tmp_path / "f").write_text("x")
+    with pytest.raises(cosim.ScenarioError, match=r"^out: .*f: is a file, not a folder$"):
+        cosim.run("paper/switching", duration=0.02, out=tmp_path / "f")
+    (tmp_path / "sw.yaml").write_text("name: s\nbase: paper/switching.yaml\ngrid:\n  controller.k1: [2000.0]\n")
+    for workers in (0, -3, 1.5):
+        with pytest.raises(cosim.ScenarioError, match=r"^workers: must be a whole number of at least 1"):
+            cosim.sweep(tmp_path / "sw.yaml", workers=workers, out=tmp_path / "out")
+        with pytest.raises(cosim.ScenarioError, match=r"^workers: "):
+            cosim.calibrate(SYNTHETIC.with_suffix(".yaml"), workers=workers, out=tmp_path / "cal")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["f", "sw.yaml"]

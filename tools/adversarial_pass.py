@@ -357,6 +357,8 @@ def judge(spec: Spec, work: Path, tmp: Path, before: dict, outcome: Outcome, mis
         return None
 
     def written() -> str | None:
+        if spec.companion:  # the folder is the first command's: its check says what it must hold
+            return None
         if (
             out is not None
             and out.exists()
@@ -747,9 +749,9 @@ import sys, cosim
 try:
     result = {code}
 except cosim.ScenarioError as exc:
-    text = str(exc)
-    print("cosim-api: " + text.replace(chr(10), " | "), file=sys.stderr)
-    sys.exit(2 if text.strip() and "\\n" not in text.strip() else 3)
+    for line in str(exc).strip().splitlines() or [""]:  # one line a problem, as the command prints them
+        print("cosim-api: " + line, file=sys.stderr)
+    sys.exit(2)
 except Exception as exc:
     first = (str(exc).splitlines() or [""])[0][:200]
     print("cosim-api: not a ScenarioError: " + type(exc).__name__ + ": " + first, file=sys.stderr)
@@ -2112,7 +2114,7 @@ def calibration_cases() -> list[Case]:
             K,
             "metrics mode: an unknown metric",
             cal(
-                "name: c\ntargets:\n  - scenario: paper/switching.yaml\n"
+                f"name: c\ntargets:\n  - scenario: {ROOT}/scenarios/paper/switching.yaml\n"
                 "    metrics: {happiness: {target: 1.0}}\nparameters:\n  bench.F_c: [0.0, 150.0]\n" + opt,
                 names=("happiness",),
             ),
@@ -2121,7 +2123,7 @@ def calibration_cases() -> list[Case]:
             K,
             "metrics mode: a NaN target",
             cal(
-                "name: c\ntargets:\n  - scenario: paper/switching.yaml\n"
+                f"name: c\ntargets:\n  - scenario: {ROOT}/scenarios/paper/switching.yaml\n"
                 "    metrics: {energy: {target: .nan}}\nparameters:\n  bench.F_c: [0.0, 150.0]\n" + opt,
                 names=("energy",),
             ),
@@ -2186,10 +2188,15 @@ def two_calibrations(work: Path) -> Spec:
     head = "name: c\ntrace: trace.csv\nfit: [y, p_P, p_N]\nparameters:\n  bench.F_c: [0.0, 150.0]\n"
     write(work, "trace.csv", good)
     write(work, "cal.yaml", head + "optimizer: {method: least_squares, evaluations: 2}\n")
-    write(work, "long.yaml", head + "optimizer: {method: least_squares, evaluations: 400}\n")
+    write(work, "long.csv", "\n".join(shared().trace_rows(6000)) + "\n")  # the whole recording: a long fit
+    write(
+        work,
+        "long.yaml",
+        head.replace("trace.csv", "long.csv") + "optimizer: {method: least_squares, evaluations: 400}\n",
+    )
     script = (
         f"mkdir -p {work}/mnt && cd {work} && ({PY} -m cosim calibrate long.yaml --in-process --out out "
-        f"> mnt/first.out 2>&1 & echo $! > mnt/first.pid; sleep 5; "
+        f"> mnt/first.out 2>&1 & echo $! > mnt/first.pid; sleep 3; "
         f"{PY} -m cosim calibrate cal.yaml --in-process --out out; rc=$?; "
         f"kill -TERM $(cat mnt/first.pid); wait; exit $rc)"
     )
@@ -2198,6 +2205,8 @@ def two_calibrations(work: Path) -> Spec:
         first = (wk / "mnt" / "first.out").read_text() if (wk / "mnt" / "first.out").exists() else ""
         if "Traceback" in first:
             return "the first calibration gave a traceback when stopped"
+        if "interrupted by SIGTERM" not in first:
+            return f"the first calibration was not running when the second started: {first.strip()[-120:]}"
         return None
 
     return Spec(shell=script, expect="refused", names=("out",), check=check, timeout=120)
@@ -2558,7 +2567,7 @@ def api_cases() -> list[Case]:
                 api("cosim.sweep('sw.yaml', workers=0)")(w),
             )[1],
         ),
-        Case(A, "run(a secret file)", lambda w: (secret(w), api("cosim.run('shadow')")(w))[1]),
+        Case(A, "run(a secret file)", lambda w: (secret(w), multi(api("cosim.run('shadow')")(w)))[1]),
     ]
 
 

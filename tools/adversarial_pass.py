@@ -83,6 +83,7 @@ class Spec:
     check: Callable[[Path, Outcome], str | None] | None = None  # a case's own check: why it is bad
     quiet_ok: bool = False  # expect ok: no line at all on stderr
     multi: bool = False  # a file of several problems: one line each, every line naming ``names``
+    foreign_out: bool = False  # --out is held by another command of the case: its files are not this one's
 
 
 @dataclass
@@ -357,7 +358,7 @@ def judge(spec: Spec, work: Path, tmp: Path, before: dict, outcome: Outcome, mis
         return None
 
     def written() -> str | None:
-        if spec.companion:  # the folder is the first command's: its check says what it must hold
+        if spec.companion or spec.foreign_out:  # the folder is the first command's: its check says what it holds
             return None
         if (
             out is not None
@@ -2115,7 +2116,7 @@ def calibration_cases() -> list[Case]:
             "metrics mode: an unknown metric",
             cal(
                 f"name: c\ntargets:\n  - scenario: {ROOT}/scenarios/paper/switching.yaml\n"
-                "    metrics: {happiness: {target: 1.0}}\nparameters:\n  bench.F_c: [0.0, 150.0]\n" + opt,
+                "    metrics: {happiness: {target: 1.0}}\nparameters:\n  bench.u_db: [0.0, 0.5]\n" + opt,
                 names=("happiness",),
             ),
         ),
@@ -2124,7 +2125,7 @@ def calibration_cases() -> list[Case]:
             "metrics mode: a NaN target",
             cal(
                 f"name: c\ntargets:\n  - scenario: {ROOT}/scenarios/paper/switching.yaml\n"
-                "    metrics: {energy: {target: .nan}}\nparameters:\n  bench.F_c: [0.0, 150.0]\n" + opt,
+                "    metrics: {energy: {target: .nan}}\nparameters:\n  bench.u_db: [0.0, 0.5]\n" + opt,
                 names=("energy",),
             ),
         ),
@@ -2209,7 +2210,7 @@ def two_calibrations(work: Path) -> Spec:
             return f"the first calibration was not running when the second started: {first.strip()[-120:]}"
         return None
 
-    return Spec(shell=script, expect="refused", names=("out",), check=check, timeout=120)
+    return Spec(shell=script, expect="refused", names=("out",), check=check, timeout=120, foreign_out=True)
 
 
 def full_disk(work: Path, cmd: str, cal_text: str | None = None, size: str = "100k") -> Spec:

@@ -82,7 +82,7 @@ def _cited(text: str) -> list[tuple[int, str]]:
 
 
 def test_sections_are_numbered_as_cited():
-    assert _sections() == ["1", "2", "2.1", "2.2", "3", "4", "5", "5.1", "5.2", "6", "7", "8", "9"]
+    assert _sections() == ["1", "2", "2.1", "2.2", "3", "4", "5", "5.1", "5.2", "5.3", "6", "7", "8", "9"]
 
 
 def test_citation_pattern_reads_lists_and_stops_at_words():

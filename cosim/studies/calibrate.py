@@ -37,6 +37,7 @@ direction the Jacobian does not see, is "not identifiable".
 from __future__ import annotations
 
 import atexit
+import contextlib
 import hashlib
 import json
 import math
@@ -399,7 +400,9 @@ class Evaluations:
                 todo.append(k)
         results = self.submit([new[k] for k in todo]) if todo else []
         for k, result in zip(todo, results, strict=True):
-            if result.get("missing_metric"):
+            if result.get("missing_metric"):  # a mistake in the file, found at the first run: nothing kept
+                with contextlib.suppress(OSError):
+                    self.folder.rmdir()  # only if empty: earlier evaluations stay
                 raise CalibrationError(f"the target metrics: {result['error']}")
             self._save(k, new[k], result)
             self.run_now += 1

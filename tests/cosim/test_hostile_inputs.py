@@ -273,3 +273,17 @@ def test_the_api_refuses_an_out_that_is_a_file_and_no_workers_with_its_one_error
         with pytest.raises(cosim.ScenarioError, match=r"^workers: "):
             cosim.calibrate(SYNTHETIC.with_suffix(".yaml"), workers=workers, out=tmp_path / "cal")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["f", "sw.yaml"]
+
+
+@pytest.mark.fmu
+def test_a_metric_no_run_has_is_refused_leaving_no_folder_of_evaluations(tmp_path):
+    # refused in one line, exit 2, after the first run; its empty evaluations/ folder was left in --out
+    (tmp_path / "cal.yaml").write_text(f"name: c\ntargets:\n  - scenario: {ROOT}/scenarios/paper/switching.yaml\n"
+                                       "    overrides: {duration: 0.2}\n    metrics: {happiness: {target: 1.0}}\n"
+                                       "parameters:\n  bench.u_db: [0.0, 0.5]\n"
+                                       "optimizer: {method: least_squares, evaluations: 2}\n")
+    proc = cosim("calibrate", "cal.yaml", "--in-process", "--out", "out", cwd=tmp_path, timeout=120)
+    assert proc.returncode == 2, proc.stderr
+    [line] = proc.stderr.splitlines()
+    assert "no metric 'happiness'" in line
+    assert not (tmp_path / "out").exists() or list((tmp_path / "out").iterdir()) == []

@@ -2481,7 +2481,7 @@ def signal_cases() -> list[Case]:
         "name: c\ntrace: trace.csv\nfit: [y, p_P, p_N]\nparameters:\n  bench.F_c: [0.0, 150.0]\n"
         "optimizer: {method: least_squares, evaluations: 400}\n"
     )
-    for when in (2.5, 5.0):
+    for when in (2.0, 3.0):
         for sig in (signal.SIGINT, signal.SIGTERM):
 
             def build(work: Path, when=when, sig=sig) -> Spec:  # the whole 6 s recording: a long fit

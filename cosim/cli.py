@@ -455,6 +455,8 @@ def cmd_validate(args: argparse.Namespace) -> int:
             raise CliError(f"cosim validate: {exc}") from None
     if not path.exists():
         raise CliError(f"cosim validate: {path}: no such file")
+    if not path.is_file():  # a folder, or a device: /dev/zero would be read without end
+        raise CliError(f"cosim validate: {path}: not a regular file")
     if path.suffix in (".yaml", ".yml"):
         return _validate_yaml(path)
     if path.suffix != ".fmu":
@@ -720,6 +722,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = p.parse_args(argv)
     if args.command is None:
         p.print_help()
+        return EXIT_BAD_INPUT
+    if getattr(args, "out", None) == "":  # not the default folder: an empty name is no folder at all
+        print(f"cosim {args.command}: --out: an empty path names no folder", file=sys.stderr)
         return EXIT_BAD_INPUT
     try:
         with _signals_alike():

@@ -623,6 +623,8 @@ def run_ssp(path: str | Path, out_dir: str | Path | None = None, *, duration: fl
     keeps its whole rows; ``isolate=False`` runs them in this process (for a debugger).
     """
     path = Path(path)
+    if path.exists() and not path.is_file() and not path.is_dir():  # a device reads without end: zipfile
+        raise SSPError(f"{path}: not an SSP archive: not a regular file")  # would read /dev/zero until killed
     with StopSignals() as stop, contextlib.ExitStack() as stack:
         work = Path(tempfile.mkdtemp(prefix="cosim-ssp-"))
         stack.callback(shutil.rmtree, work, ignore_errors=True)
@@ -673,8 +675,13 @@ def _read(path: Path, work: Path) -> System:
         raise SSPError(f"{path}: {exc}") from None
 
 
+#: The values an FMI 2.0 Integer (fmi2Integer, a C int) holds.
+INT_RANGE = (-(2**31), 2**31 - 1)
+
+
 def unpacked_bytes(archive: Path) -> int:
-    """The bytes the zip ``archive`` unpacks to, from its directory (nothing unpacked)."""
+    """The bytes the zip ``archive`` unpacks to, from its directory (nothing unpacked); an inner
+    FMU's entries outside its folder are refused by :func:`_fmu_info`, naming the component."""
     with zipfile.ZipFile(archive) as zf:
         return sum(info.file_size for info in zf.infolist())
 
@@ -859,15 +866,22 @@ def _system_master(system: System, path: Path, duration, step, order, timing, ex
         if i in sources.get(b, {}):
             raise SSPError(f"{path}: input {b}.{i} has two connections")
         sources.setdefault(b, {})[i] = f"{a}.{o}"
-    for comp in system.components:
+    for comp in system.components:  # each binding against its FMU: the run sets none it cannot
         for key, value in comp.parameters.items():
+            where = f"{path}: component {comp.name!r}: the binding {key!r}"
             var = infos[comp.name].variables.get(key)
             if var is None or var.causality not in ("parameter", "input"):
-                raise SSPError(f"{path}: component {comp.name!r}: the binding {key!r} is not a parameter or an "
-                               f"input of {comp.fmu.name}")
-            if not _fits(_kind(var.type), value):
-                raise SSPError(f"{path}: component {comp.name!r}: the binding {key!r}: {value!r} is not a "
-                               f"{var.type} value, as {comp.fmu.name} declares it")
+                raise SSPError(f"{where} is not a parameter or an input of {comp.fmu.name}")
+            kind = _kind(var.type)
+            if isinstance(value, float) and not math.isfinite(value):
+                raise SSPError(f"{where}: {value!r} is not a finite number")
+            if kind in ("Integer", "Enumeration") and isinstance(value, int | float) and not isinstance(value, bool) \
+                    and (value != int(value) or not INT_RANGE[0] <= value <= INT_RANGE[1]):
+                # a whole number a C int holds (1e30 was cut to one silently)
+                raise SSPError(f"{where}: {value!r} is not an {var.type} (a whole number in "
+                               f"{INT_RANGE[0]}..{INT_RANGE[1]})")
+            if not _fits(kind, value):
+                raise SSPError(f"{where}: {value!r} is not a {var.type} value, as {comp.fmu.name} declares it")
     loop = _loop(names, system.connections, infos)
     if loop is not None:
         raise SSPError(f"{path}: an algebraic loop (each output depends directly on the input before it): "

@@ -37,6 +37,7 @@ direction the Jacobian does not see, is "not identifiable".
 from __future__ import annotations
 
 import atexit
+import contextlib
 import hashlib
 import json
 import math
@@ -58,7 +59,7 @@ from ..execution.slaves import DirectFMUSlave
 from ..fmus import build_all
 from ..reports import calibration_figures, table
 from .calibrate_schema import Calibration, CalibrationError, checked_bench, checked_trace, load_calibration
-from .cluster import ClusterError, Pool, fmu_folder, open_pool, run_batch
+from .cluster import ClusterError, Pool, fmu_folder, open_pool, run_batch, stopped
 from .relative import applied
 from .sweep import Progress
 from .sweep_schema import nest
@@ -280,6 +281,8 @@ def _metric_residuals(problem: dict[str, Any], point: dict[str, float]) -> tuple
         # one run on this process's reusable slaves, as a sweep's batch runs them
         [result] = run_batch([data], fmus=problem["fmu_dir"])
         metrics = result["metrics"]
+        if metrics["status"] == "interrupted":  # a signal stopped the run (in this process): the search stops
+            raise stopped(metrics)
         if metrics["status"] != "ok":
             raise RuntimeError(f"{target['label']}: {metrics['status']}: {metrics.get('error')}")
         runs[target["name"]] = metrics
@@ -385,7 +388,9 @@ class Evaluations:
                 todo.append(k)
         results = self.submit([new[k] for k in todo]) if todo else []
         for k, result in zip(todo, results, strict=True):
-            if result.get("missing_metric"):
+            if result.get("missing_metric"):  # a mistake in the file, found at the first run: nothing kept
+                with contextlib.suppress(OSError):
+                    self.folder.rmdir()  # only if empty: earlier evaluations stay
                 raise CalibrationError(f"the target metrics: {result['error']}")
             self._save(k, new[k], result)
             self.run_now += 1

@@ -48,7 +48,7 @@ from ..fmus import build_all
 from ..reports import drawing, table
 from ..reports.plots import import_matplotlib_meanwhile
 from ..reports.sweep_figures import METRICS, SweepFigures, bases, ok_values
-from .cluster import ClusterError, open_pool, run_batch, wait_closed
+from .cluster import ClusterError, open_pool, run_batch, stopped, wait_closed
 from .relative import applied
 from .sweep_schema import Distribution, MonteCarlo, Sweep, SweepError, load_sweep, nest
 
@@ -284,7 +284,8 @@ def _in_process(tasks: list[tuple[Run, Path]], fmu_dir: str, done: Callable[[Run
         result = run_batch([run.data], want=("files",), fmus=fmu_dir)[0]
         done(run, result)
         if result["metrics"].get("status") == "interrupted":  # Ctrl-C reached the master, not us
-            raise KeyboardInterrupt
+            raise stopped(result["metrics"])
+
 
 
 def _on_dask(tasks: list[tuple[Run, Path]], fmu_dir: str, done: Callable[[Run, dict], None],
@@ -354,29 +355,34 @@ def run_sweep(
 
         unable = None
         wall0 = time.perf_counter()
+        unreached = False
         try:
             if in_process:
                 _in_process(tasks, fmu_folder, done)
             elif tasks:
                 workers, unable = _on_dask(tasks, fmu_folder, done, scheduler, workers, timeout)
+        except SweepError:  # no scheduler, or none with workers: refused, and no table of nothing written
+            unreached = True
+            raise
         finally:
             bar.close()
             result = SweepResult(sweep, table_rows(sweep, runs, results), out, len(results) - skipped, skipped,
                                  time.perf_counter() - wall0, workers, unable=unable,
                                  laws=_laws(runs))
             try:
-                out.mkdir(parents=True, exist_ok=True)
-                table_before = previous_text(out / "sweep.csv")
-                result.files.append(write_table(result, out / "sweep.csv"))
-                figures = [out / "pareto.png", out / "spread.png"]
-                unchanged = result.ran == 0 and table_before == previous_text(out / "sweep.csv")
-                if unchanged and all(f.is_file() for f in figures):
-                    result.files += figures  # nothing new to draw (drawing them takes seconds)
-                else:
-                    try:
-                        result.files += write_plots(result, out)  # while the pool closes (its workers stopping)
-                    except (drawing.FigureError, OSError) as exc:  # the table and the runs are written
-                        raise OutputError(f"{out}: cannot draw the figures: {exc}") from exc
+                if not (unreached and not results):
+                    out.mkdir(parents=True, exist_ok=True)
+                    table_before = previous_text(out / "sweep.csv")
+                    result.files.append(write_table(result, out / "sweep.csv"))
+                    figures = [out / "pareto.png", out / "spread.png"]
+                    unchanged = result.ran == 0 and table_before == previous_text(out / "sweep.csv")
+                    if unchanged and all(f.is_file() for f in figures):
+                        result.files += figures  # nothing new to draw (drawing them takes seconds)
+                    else:
+                        try:
+                            result.files += write_plots(result, out)  # while the pool closes (its workers stopping)
+                        except (drawing.FigureError, OSError) as exc:  # the table and the runs are written
+                            raise OutputError(f"{out}: cannot draw the figures: {exc}") from exc
             finally:
                 wait_closed()
         return result

@@ -4,8 +4,11 @@ file's contents quoted in a message, --workers without bound, a scheduler that i
 
 from __future__ import annotations
 
+import os
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -16,9 +19,16 @@ SYNTHETIC = ROOT / "scenarios" / "calibration" / "synthetic.csv"
 SECRET = "root:$y$j9T$SECRETHASHxyz$abc:19000:0:99999:7:::"
 
 
+def limited_memory() -> None:
+    """A command that reads a device without end fails with MemoryError, not the machine's memory."""
+    import resource
+
+    resource.setrlimit(resource.RLIMIT_DATA, (4 * 2**30, 4 * 2**30))
+
+
 def cosim(*args, cwd: Path, timeout: float = 300) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", "cosim", *args], capture_output=True, text=True, cwd=cwd,
-                          timeout=timeout)
+                          timeout=timeout, preexec_fn=limited_memory)
 
 
 def calibration(folder: Path, trace: str, extra: str = "") -> Path:
@@ -122,3 +132,158 @@ def test_a_scheduler_that_is_not_an_address_is_one_line(tmp_path, address):
     assert proc.returncode == 2, proc.stderr
     assert proc.stderr.strip().count("\n") == 0 and "not a Dask scheduler address" in proc.stderr
     assert "Traceback" not in proc.stderr
+
+
+# ------------------------------------------------------------------------------------------
+# Found by the adversarial pass (tools/adversarial_pass.py), each failing before
+# ------------------------------------------------------------------------------------------
+
+
+def test_validate_of_a_device_named_fmu_is_one_line(tmp_path):
+    # FMPy's validator read /dev/zero to its end (its MemoryError came back as an empty "problem")
+    (tmp_path / "zero.fmu").symlink_to("/dev/zero")
+    proc = cosim("validate", "zero.fmu", cwd=tmp_path, timeout=120)
+    assert proc.returncode == 2, proc.stderr[-500:]
+    assert proc.stderr.splitlines() == ["cosim validate: zero.fmu: not a regular file"]
+
+
+@pytest.mark.parametrize("command", [("run",), ("sweep", "sw.yaml"), ("calibrate", "cal.yaml")])
+def test_an_empty_out_is_refused_not_taken_for_the_default_folder(tmp_path, command):
+    # `--out ""` wrote the run into results/<name>, a folder the user never named
+    (tmp_path / "sw.yaml").write_text("name: s\nbase: paper/switching.yaml\ngrid:\n  controller.k1: [2000.0]\n")
+    calibration(tmp_path, str(SYNTHETIC))
+    proc = cosim(*command, "--out", "", cwd=tmp_path, timeout=120)
+    assert proc.returncode == 2, proc.stderr[-500:]
+    assert proc.stderr.splitlines() == [f"cosim {command[0]}: --out: an empty path names no folder"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["cal.yaml", "sw.yaml"]
+
+
+def test_a_column_named_twice_is_named(tmp_path):
+    # "a column is named twice": which one, the user had to find
+    text = synthetic_rows()
+    header, rest = text.split("\n", 1)
+    (tmp_path / "trace.csv").write_text(header + ",y\n" + "".join(line + ",0.0\n" for line in rest.splitlines()))
+    calibration(tmp_path, "trace.csv")
+    both_refuse(tmp_path, "trace.csv:1: column y is named twice in the header")
+
+
+def test_a_sweep_whose_scheduler_cannot_be_reached_writes_nothing(tmp_path):
+    # exit 2, and a sweep.csv of pending rows was written into --out all the same
+    (tmp_path / "sw.yaml").write_text("name: s\nbase: paper/switching.yaml\noverrides: {duration: 0.02}\n"
+                                      "grid:\n  controller.k1: [2000.0]\n")
+    proc = cosim("sweep", "sw.yaml", "--scheduler", "tcp://127.0.0.1:9", "--timeout", "3", "--out", "out",
+                 cwd=tmp_path, timeout=120)
+    assert proc.returncode == 2, proc.stderr
+    [line] = proc.stderr.splitlines()
+    assert line.startswith("cosim: cannot reach the Dask scheduler tcp://127.0.0.1:9")
+    assert not (tmp_path / "out").exists() or list((tmp_path / "out").iterdir()) == []
+
+
+@pytest.mark.fmu
+def test_a_local_cluster_leaves_nothing_in_the_temporary_folder(tmp_path):
+    # Dask's dask-scratch-space (with the FMUs the workers installed) stayed in TMPDIR after the sweep
+    (tmp_path / "sw.yaml").write_text("name: s\nbase: paper/switching.yaml\n"
+                                      "overrides: {duration: 0.02, output: {plots: false}}\n"
+                                      "grid:\n  controller.k1: [2000.0]\n")
+    scratch = tmp_path / "tmp"
+    scratch.mkdir()
+    proc = subprocess.run([sys.executable, "-m", "cosim", "sweep", "sw.yaml", "--workers", "1", "--out", "out"],
+                          capture_output=True, text=True, cwd=tmp_path, timeout=300,
+                          env={**os.environ, "TMPDIR": str(scratch)})
+    assert proc.returncode == 0, proc.stderr
+    assert list(scratch.iterdir()) == []
+
+
+def held_sweep(tmp_path: Path, *options: str) -> tuple[subprocess.Popen, Path, Path]:
+    """A sweep of two short runs with figures, held at its first run's setup (COSIM_TEST_HOLD)."""
+    (tmp_path / "sw.yaml").write_text("name: s\nbase: paper/switching.yaml\n"
+                                      "overrides: {duration: 0.02, output: {plots: true}}\n"
+                                      "grid:\n  controller.k1: [2000.0, 3000.0]\n")
+    scratch, err = tmp_path / "tmp", tmp_path / "err.txt"
+    scratch.mkdir()
+    env = {**os.environ, "TMPDIR": str(scratch), "COSIM_TEST_HOLD": "setup"}
+    with err.open("w") as f:
+        proc = subprocess.Popen([sys.executable, "-m", "cosim", "sweep", "sw.yaml", *options, "--out", "out"],
+                                cwd=tmp_path, env=env, stdout=subprocess.DEVNULL, stderr=f,
+                                preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    deadline = time.monotonic() + 120
+    while "test hold at setup" not in err.read_text():
+        assert time.monotonic() < deadline and proc.poll() is None, err.read_text()
+        time.sleep(0.05)
+    return proc, err, scratch
+
+
+@pytest.mark.fmu
+def test_sigterm_stopping_an_in_process_sweep_exits_143(tmp_path):
+    # the run noted SIGTERM, the sweep re-raised a plain KeyboardInterrupt: "interrupted by SIGINT", 130
+    proc, err, _ = held_sweep(tmp_path, "--in-process")
+    proc.send_signal(signal.SIGTERM)
+    assert proc.wait(timeout=120) == 128 + signal.SIGTERM, err.read_text()
+    lines = [ln for ln in err.read_text().splitlines() if "test hold" not in ln]
+    assert lines == ["cosim: interrupted by SIGTERM"]
+
+
+@pytest.mark.fmu
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_a_sweep_stopped_while_a_worker_runs_leaves_nothing_in_the_temporary_folder(tmp_path, sig):
+    # the worker, stopped with its cluster in the middle of a run, left the run's folder (cosim-run-*)
+    proc, err, scratch = held_sweep(tmp_path, "--workers", "1")
+    proc.send_signal(sig)
+    assert proc.wait(timeout=120) == 128 + sig, err.read_text()
+    assert list(scratch.iterdir()) == []
+
+
+@pytest.mark.fmu
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_a_signal_during_a_metrics_calibrations_run_stops_the_calibration(tmp_path, sig):
+    # the interrupted run was taken for a bad point: "no evaluation ran", exit 1
+    (tmp_path / "s.yaml").write_text("name: q\nextends: paper/switching.yaml\nduration: 0.2\n"
+                                     "output: {plots: false}\n")
+    (tmp_path / "cal.yaml").write_text("name: c\ntargets:\n  - scenario: s.yaml\n    metrics: {energy: {target: 0.5}}\n"
+                                       "parameters:\n  bench.u_db: [0.0, 0.5]\n"
+                                       "optimizer: {method: least_squares, evaluations: 3}\n")
+    err = tmp_path / "err.txt"
+    with err.open("w") as f:
+        proc = subprocess.Popen([sys.executable, "-m", "cosim", "calibrate", "cal.yaml", "--in-process",
+                                 "--out", "out"], cwd=tmp_path, env={**os.environ, "COSIM_TEST_HOLD": "setup"},
+                                stdout=subprocess.DEVNULL, stderr=f,
+                                preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    deadline = time.monotonic() + 120
+    while "test hold at setup" not in err.read_text():
+        assert time.monotonic() < deadline and proc.poll() is None, err.read_text()
+        time.sleep(0.05)
+    proc.send_signal(sig)
+    assert proc.wait(timeout=120) == 128 + sig, err.read_text()
+    lines = [ln for ln in err.read_text().splitlines() if "test hold" not in ln]
+    assert lines == [f"cosim: interrupted by {signal.Signals(sig).name}"]
+
+
+def test_the_api_refuses_an_out_that_is_a_file_and_no_workers_with_its_one_error(tmp_path):
+    # cosim.run(out=a file) raised NotAFolderError, which cosim does not export; cosim.sweep(workers=0)
+    # ran the sweep on one worker a core, as if no number were given
+    import cosim
+
+    (tmp_path / "f").write_text("x")
+    with pytest.raises(cosim.ScenarioError, match=r"^out: .*f: is a file, not a folder$"):
+        cosim.run("paper/switching", duration=0.02, out=tmp_path / "f")
+    (tmp_path / "sw.yaml").write_text("name: s\nbase: paper/switching.yaml\ngrid:\n  controller.k1: [2000.0]\n")
+    for workers in (0, -3, 1.5):
+        with pytest.raises(cosim.ScenarioError, match=r"^workers: must be a whole number of at least 1"):
+            cosim.sweep(tmp_path / "sw.yaml", workers=workers, out=tmp_path / "out")
+        with pytest.raises(cosim.ScenarioError, match=r"^workers: "):
+            cosim.calibrate(SYNTHETIC.with_suffix(".yaml"), workers=workers, out=tmp_path / "cal")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["f", "sw.yaml"]
+
+
+@pytest.mark.fmu
+def test_a_metric_no_run_has_is_refused_leaving_no_folder_of_evaluations(tmp_path):
+    # refused in one line, exit 2, after the first run; its empty evaluations/ folder was left in --out
+    (tmp_path / "cal.yaml").write_text(f"name: c\ntargets:\n  - scenario: {ROOT}/scenarios/paper/switching.yaml\n"
+                                       "    overrides: {duration: 0.2}\n    metrics: {happiness: {target: 1.0}}\n"
+                                       "parameters:\n  bench.u_db: [0.0, 0.5]\n"
+                                       "optimizer: {method: least_squares, evaluations: 2}\n")
+    proc = cosim("calibrate", "cal.yaml", "--in-process", "--out", "out", cwd=tmp_path, timeout=120)
+    assert proc.returncode == 2, proc.stderr
+    [line] = proc.stderr.splitlines()
+    assert "no metric 'happiness'" in line
+    assert not (tmp_path / "out").exists() or list((tmp_path / "out").iterdir()) == []

@@ -18,9 +18,8 @@ cosim/execution/signals.py) or after a chosen delay. The rules (docs/model.md §
 * never ``ok`` for an impossible input.
 
 It prints one line per case (surface, case, verdict, why) and the totals tried / handled / bad by
-surface; the cases of SSP reading that issue 26's branch is changing (FMUs of another platform or
-FMI version, no binaries, Model Exchange only, an invalid modelDescription, algebraic loops,
-Integer/Boolean connections) are counted apart as ``pending issue 26``. Exit 1 if any case is bad.
+surface; a case marked ``pending`` (none is, since issue 26's SSP reading landed) would be
+counted apart. Exit 1 if any case is bad.
 """
 
 from __future__ import annotations
@@ -1556,13 +1555,11 @@ def ssp_cases() -> list[Case]:
                 ),
                 names=("case.ssp",),
             ),
-            pending=True,
         ),
         Case(
             P,
             "an FMU with no binaries",
             ssp_case(replace=inner_fmu(drop=("binaries/linux64/PaperReference.so",)), names=("case.ssp",)),
-            pending=True,
         ),
         Case(
             P,
@@ -1570,12 +1567,12 @@ def ssp_cases() -> list[Case]:
             ssp_case(
                 replace=inner_fmu(
                     replace_md=lambda md: re.sub(
-                        r"<CoSimulation[^>]*/>", '<ModelExchange modelIdentifier="PaperReference"/>', md
+                        r"<CoSimulation.*?</CoSimulation>", '<ModelExchange modelIdentifier="PaperReference"/>', md,
+                        flags=re.S,
                     )
                 ),
                 names=("case.ssp",),
             ),
-            pending=True,
         ),
         Case(
             P,
@@ -1584,7 +1581,6 @@ def ssp_cases() -> list[Case]:
                 replace=inner_fmu(replace_md=lambda md: md.replace('fmiVersion="2.0"', 'fmiVersion="1.0"')),
                 names=("case.ssp",),
             ),
-            pending=True,
         ),
         Case(
             P,
@@ -1593,25 +1589,21 @@ def ssp_cases() -> list[Case]:
                 replace=inner_fmu(replace_md=lambda md: md.replace('fmiVersion="2.0"', 'fmiVersion="3.0"')),
                 names=("case.ssp",),
             ),
-            pending=True,
         ),
         Case(
             P,
             "an invalid modelDescription (not XML)",
             ssp_case(replace=inner_fmu(replace_md="<<not xml"), names=("case.ssp",)),
-            pending=True,
         ),
         Case(
             P,
             "a modelDescription missing",
             ssp_case(replace=inner_fmu(drop=("modelDescription.xml",)), names=("case.ssp",)),
-            pending=True,
         ),
         Case(
             P,
             "a modelDescription secret text",
             ssp_case(replace=inner_fmu(replace_md=SECRET), names=("case.ssp",)),
-            pending=True,
         ),
         Case(
             P,
@@ -1624,7 +1616,6 @@ def ssp_cases() -> list[Case]:
                 )(w / "case.ssp"),
                 Spec(["run", "case.ssp", "--out", "out"], names=("case.ssp",)),
             )[1],
-            pending=True,
         ),
         Case(
             P,
@@ -1637,7 +1628,6 @@ def ssp_cases() -> list[Case]:
                 ),
                 names=("case.ssp",),
             ),
-            pending=True,
         ),
         Case(
             P,
@@ -1650,7 +1640,6 @@ def ssp_cases() -> list[Case]:
                 names=("case.ssp",),
                 expect="handled",
             ),
-            pending=True,
         ),
     ]
     return c + pend

@@ -496,6 +496,8 @@ class SSPRecorder:
         #: typed columns (:data:`COLUMN_TYPES`: CSV keeps no types and no String as it was)
         self.types = list(types) if types is not None else ["Real"] * len(signals)
         self.typed = any(t != "Real" for t in self.types)
+        #: each Real signal that was not a finite number at some point: (its first such time, the value)
+        self.non_finite: dict[str, tuple[float, float]] = {}
         self.h_ns = round(step * 1e9) if nanosecond_grid else None
         self.keep = keep
         needed = ("controller.u", "bench.y", "reference.y_ref")
@@ -541,6 +543,7 @@ class SSPRecorder:
             return
         self._chunk += 1
         self._append(bus)
+        self._look_for_non_finite(bus)
         self.rows += rows.shape[0]
         if not self.paper:
             return
@@ -550,6 +553,17 @@ class SSPRecorder:
         u = np.ascontiguousarray(inputs[:, self._u], dtype=float)
         e = np.ascontiguousarray(bus[:, self._y] - bus[:, self._y_ref], dtype=float)
         self._pending = (self._chunk, u, e, alpha)
+
+    def _look_for_non_finite(self, bus: np.ndarray) -> None:
+        """Note each Real signal's first value that is not a finite number, and when (an FMU that
+        answers NaN or infinity at fmi2OK: a run outside any model's validity is not reported as fine)."""
+        for j, signal in enumerate(self.signals):
+            if self.types[j] != "Real" or signal in self.non_finite:
+                continue
+            column = np.asarray(bus[:, j], dtype=float)
+            bad = np.flatnonzero(~np.isfinite(column))
+            if bad.size:
+                self.non_finite[signal] = (float(self._time(self.rows + int(bad[0]), 1)[0]), float(column[bad[0]]))
 
     def _fold_pending(self, next_alpha: float) -> None:
         """Fold the chunk that waited for the ``alpha`` of the row after it."""
@@ -579,6 +593,7 @@ class SSPRecorder:
             self._fold_pending(final[self._alpha] if self._alpha is not None else np.nan)
         try:
             if final_bus is not None:
+                self._look_for_non_finite(final[None, :])
                 self._append(final[None, :])
         finally:
             if self.writer is not None:
@@ -1010,6 +1025,8 @@ def _run_system(system: System, master: Master, n_steps: int, folder: RunFolder 
         metrics["types"] = {n: t for n, t in zip(master.signals, types) if t != "Real"}
     if stepped.ended is not None:
         metrics["terminated"] = stepped.ended
+    warnings += [f"{signal} is not a finite number from t = {t:.9g} s ({value}); the FMU said fmi2OK"
+                 for signal, (t, value) in recorder.non_finite.items()]
     if warnings:
         metrics["warnings"] = warnings
     if status not in ("ok", "terminated"):

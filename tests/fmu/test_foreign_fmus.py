@@ -45,7 +45,7 @@ MODEL_DESCRIPTION = """<?xml version="1.0" encoding="UTF-8"?>
 </fmiModelDescription>
 """
 FAULTS = {"none": 0, "instantiate": 1, "step_segv": 2, "step_hang": 3, "terminate": 4, "free": 5, "step_exit": 6,
-          "step_exit0": 20}
+          "nan": 11, "step_exit0": 20}
 
 
 def build_fmu(folder: Path, fault: str) -> Path:
@@ -180,3 +180,16 @@ def test_the_fmus_run_in_this_process_when_asked(archives, tmp_path):
                             (folder / "out" / "trace.csv").read_bytes())
     assert runs[False][0]["isolated"] is True and runs[True][0]["isolated"] is False
     assert runs[False][1] == runs[True][1]
+
+
+def test_an_output_that_is_not_a_number_at_fmi2ok_is_not_reported_as_fine(archives, tmp_path):
+    """y = NaN from step 25 000 on, each step fmi2OK: the run ends, with a warning naming the signal
+    and when (it ended ok without a word)."""
+    proc, tmp = start(archives["nan"], tmp_path)
+    rc, stderr = finished(proc, tmp)
+    assert rc == 0, stderr
+    assert f"warning: faulty.y is not a finite number from t = {FAULT_STEP * H + H:.9g} s (nan)" in stderr, stderr
+    metrics = json.loads((tmp_path / "out" / "metrics.json").read_text())
+    assert any(w.startswith("faulty.y is not a finite number") for w in metrics["warnings"])
+    assert not any(w.startswith("good.y") for w in metrics["warnings"])
+

@@ -42,13 +42,16 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from tests.fmu import faulty  # noqa: E402  (the misbehaving FMU the tests build too)
+
 PY = sys.executable
 #: A marker inside the secret files the cases point at: it must never appear in an output.
 MARK = "SECRETMARK7f3c"
 SECRET = f"root:$y$j9T${MARK}$abc:19000:0:99999:7:::\ndaemon:*:19000:0:99999:7:::\n"
 BASE_SCENARIO = "name: q\nextends: paper/switching.yaml\nduration: 0.2\noutput: {plots: false}\n"
 SYNTHETIC = ROOT / "scenarios" / "calibration" / "synthetic.csv"
-FAULTY_C = ROOT / "tests" / "fmu" / "c" / "faulty_fmu.c"
 PENDING = "pending issue 26 branch"
 #: A marker in the names of files a case tries to write outside its folder (zip-slip, absolute entries).
 ESCAPE = "ESCAPE7f3c"
@@ -516,26 +519,7 @@ class Shared:
         name: str | None = None,
     ) -> Path:
         def make(path: Path) -> None:
-            binary = path.with_suffix(".so")
-            subprocess.run(
-                [
-                    "gcc",
-                    "-shared",
-                    "-fPIC",
-                    "-O1",
-                    f"-DFAULT={fault}",
-                    f"-DFAULT_STEP={fault_step}",
-                    "-o",
-                    str(binary),
-                    str(FAULTY_C),
-                ],
-                check=True,
-                capture_output=True,
-            )
-            with zipfile.ZipFile(path, "w") as zf:
-                zf.writestr("modelDescription.xml", description or faulty_description(fault))
-                if platform:
-                    zf.write(binary, f"binaries/{platform}/faulty.so")
+            faulty.build(path, fault, fault_step, description, platform or None)
 
         return self._once(name or f"faulty-{fault}-{fault_step}.fmu", make)
 
@@ -552,25 +536,7 @@ class Shared:
         return self._once("bomb.fmu", make)
 
 
-FAULTY_MD = """<?xml version="1.0" encoding="UTF-8"?>
-<fmiModelDescription fmiVersion="2.0" modelName="faulty" guid="{{faulty-{fault}}}" numberOfEventIndicators="0">
-  <CoSimulation modelIdentifier="faulty" canHandleVariableCommunicationStepSize="true"/>
-  <ModelVariables>
-    <ScalarVariable name="x" valueReference="0" causality="input" variability="continuous">
-      <Real start="0"/></ScalarVariable>
-    <ScalarVariable name="y" valueReference="1" causality="output" variability="continuous" initial="calculated">
-      <Real/></ScalarVariable>
-  </ModelVariables>
-  <ModelStructure>
-    <Outputs><Unknown index="2" dependencies="{deps}"/></Outputs>
-    <InitialUnknowns><Unknown index="2" dependencies=""/></InitialUnknowns>
-  </ModelStructure>
-</fmiModelDescription>
-"""
-
-
-def faulty_description(fault: int, deps: str = "") -> str:
-    return FAULTY_MD.format(fault=fault, deps=deps)
+faulty_description = faulty.description
 
 
 SHARED: Shared | None = None

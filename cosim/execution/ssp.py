@@ -772,10 +772,9 @@ def _fmu_info(path: Path, comp: Component) -> FMUInfo:
 
 
 def _kind(fmi_type: str) -> str:
-    """The FMI 2.0 name of a variable's type: an FMI 3.0 Float64 or Float32 is a Real, an Int32 an
-    Integer; FMI 2.0's names stay."""
-    return "Real" if fmi_type in ("Float64", "Float32") else "Integer" if fmi_type.startswith(("Int", "UInt")) \
-        else fmi_type
+    """The FMI 2.0 name of a variable's type: an FMI 3.0 Float64 is a Real (:data:`REAL_TYPES`), an
+    Int32 an Integer; FMI 2.0's names stay."""
+    return "Real" if fmi_type in REAL_TYPES else "Integer" if fmi_type == "Int32" else fmi_type
 
 
 def _fits(kind: str, value: object) -> bool:

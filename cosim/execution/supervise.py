@@ -35,7 +35,7 @@ from typing import Any
 
 import numpy as np
 
-from .calls import CALLS, NO_CALL, RECORD
+from .calls import CALLS, CONTROLLER, DO_STEP, GET_REAL, NO_CALL, RECORD, SET_REAL
 from .signals import StopSignals
 
 #: Seconds a child is given to stop after a signal was passed on to it (or to leave after it sent
@@ -69,7 +69,8 @@ class Death:
     def describe(self, names: list[str], time_of: Callable[[int], float]) -> str:
         """One line: who, in which call, when, how."""
         who = names[self.component] if 0 <= self.component < len(names) else None
-        when = f" at t = {time_of(self.step):.9g} s" if self.step >= 0 else ""
+        stepping = self.call in (SET_REAL, DO_STEP, GET_REAL, CONTROLLER)  # the step cell is the kernel's
+        when = f" at t = {time_of(self.step):.9g} s" if self.step >= 0 and stepping else ""
         if self.call == NO_CALL or (who is None and self.call != CALLS.index("the compiled controller")):
             after = f" after a call of {who}" if who else ""
             return f"the simulation's process died ({self.how}) outside any FMU call{after}{when}"

@@ -24,39 +24,18 @@ import pytest
 
 from cosim.execution import ssp
 
+from . import faulty
+
 pytestmark = pytest.mark.fmu
 
-SOURCE = Path(__file__).parent / "c" / "faulty_fmu.c"
 H, N = 1e-3, 30_000  # 30 s in steps of 1 ms: three of the master's chunks of 10 000 steps
 FAULT_STEP = 25_000  # in the third chunk: the first two are in the trace
-MODEL_DESCRIPTION = """<?xml version="1.0" encoding="UTF-8"?>
-<fmiModelDescription fmiVersion="2.0" modelName="faulty" guid="{{faulty-{fault}}}" numberOfEventIndicators="0">
-  <CoSimulation modelIdentifier="faulty" canHandleVariableCommunicationStepSize="true"/>
-  <ModelVariables>
-    <ScalarVariable name="x" valueReference="0" causality="input" variability="continuous">
-      <Real start="0"/></ScalarVariable>
-    <ScalarVariable name="y" valueReference="1" causality="output" variability="continuous" initial="calculated">
-      <Real/></ScalarVariable>
-  </ModelVariables>
-  <ModelStructure>
-    <Outputs><Unknown index="2" dependencies=""/></Outputs>
-    <InitialUnknowns><Unknown index="2" dependencies=""/></InitialUnknowns>
-  </ModelStructure>
-</fmiModelDescription>
-"""
 FAULTS = {"none": 0, "instantiate": 1, "step_segv": 2, "step_hang": 3, "terminate": 4, "free": 5, "step_exit": 6,
           "nan": 11, "step_exit0": 20}
 
 
 def build_fmu(folder: Path, fault: str) -> Path:
-    binary = folder / f"{fault}.so"
-    subprocess.run(["gcc", "-shared", "-fPIC", "-O1", f"-DFAULT={FAULTS[fault]}", f"-DFAULT_STEP={FAULT_STEP}",
-                    "-o", str(binary), str(SOURCE)], check=True)
-    fmu = folder / f"{fault}.fmu"
-    with zipfile.ZipFile(fmu, "w") as zf:
-        zf.writestr("modelDescription.xml", MODEL_DESCRIPTION.format(fault=FAULTS[fault]))
-        zf.write(binary, "binaries/linux64/faulty.so")
-    return fmu
+    return faulty.build(folder / f"{fault}.fmu", FAULTS[fault], FAULT_STEP)
 
 
 @pytest.fixture(scope="module")

@@ -73,7 +73,7 @@ def test_the_trace_is_a_dataframe_indexed_by_time(short):
     assert trace.index.name == "time" and len(trace) == short.metrics["steps"] == 2000
     assert np.array_equal(trace.index.to_numpy(), short.run.trace["time"])
     assert np.array_equal(trace["e_y"].to_numpy(), short.run.trace["e"])  # docs/model.md §7's e_y
-    assert np.allclose(trace["e_y"], trace["y"] - trace["y_ref"], rtol=0, atol=1e-15)
+    assert np.array_equal(trace["e_y"], trace["y"] - trace["y_ref"])  # computed so: the same bits
     assert "e" not in trace.columns
     assert set(cosim.api.TRACE_UNITS) <= set(trace.columns)
 

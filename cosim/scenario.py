@@ -399,13 +399,17 @@ class OutputConfig(Strict):
     )
 
 
+#: Macro steps a run may have at most (a scenario's and an SSP archive's).
+MAX_STEPS = 10**10
+
+
 def steps_problem(duration: float, step: float, written: set[str]) -> tuple[tuple[str, ...], str] | None:
     """What is wrong with ``duration`` and ``step`` together (a run is a whole number of steps, at
     least one, at most 1e10), as ``(key path, reason)``, or ``None``; ``written``: the keys the
     file gave (the step is blamed unless only the duration was written)."""
     n = duration / step
-    if not math.isfinite(n) or n > 1e10:
-        return ("step",), f"must give at most 1e10 steps of the duration (got {n:g})"
+    if not math.isfinite(n) or n > MAX_STEPS:
+        return ("step",), f"must give at most {MAX_STEPS:.0e} steps of the duration (got {n:g})"
     if abs(n - round(n)) > 1e-6:
         if "step" not in written and "duration" in written:
             return ("duration",), (f"must be a whole number of steps of {step:.10g} s "

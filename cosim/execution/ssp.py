@@ -66,7 +66,7 @@ from controller.fmus import MEASURED, NOMINAL_KEYS, REFERENCE
 from controller.laws import Continuous
 
 from ..fmus import build_all
-from ..scenario import Scenario, bench_parameters
+from ..scenario import MAX_STEPS, Scenario, bench_parameters
 from .algorithm import sequence as sequence_of
 from .algorithm import step_times
 from .calls import CONTROLLER, DO_STEP, GET_REAL, SET_REAL
@@ -441,8 +441,6 @@ ORDERS = ("gauss-seidel", "jacobi")
 SEQUENCES = ("graph", "file")
 #: The kinds of value an ``ssv:Parameter`` may hold here (SSP 1.0's, but the ``Binary`` and unit-only ones).
 BINDING_KINDS = ("Real", "Integer", "Enumeration", "Boolean", "String")
-#: Macro steps a run may have at most, as a scenario's (cosim.scenario.steps_problem).
-MAX_STEPS = 10**10
 
 
 def _number(element: ET.Element, attribute: str, where: str, default: str | None = None) -> float:
